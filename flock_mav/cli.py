@@ -8,6 +8,7 @@ import sys
 from collections.abc import Sequence
 
 from flock_mav.errors import FlockMavError
+from flock_mav.lifeline import watch_parent
 
 # subcommand -> (module, one-line help). Each module has add_arguments(parser) and run(args) -> int.
 _COMMANDS: dict[str, tuple[str, str]] = {
@@ -39,6 +40,7 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the `flock-mav` script; returns the process exit code."""
+    watch_parent()  # started by a runner, a sweep or a benchmark: end with it
     argv = list(sys.argv[1:] if argv is None else argv)
     command = next((a for a in argv if not a.startswith("-")), None)
     args = build_parser(command if command in _COMMANDS else None).parse_args(argv)

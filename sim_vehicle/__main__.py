@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from flock_mav.errors import FlockMavError, ParameterError
+from flock_mav.lifeline import watch_parent
 from flock_mav.protocol.ports import DEFAULT_BASE_PORT, LOCALHOST, control_port
 from sim_vehicle.config import SCHEDULES, SimConfig, load_world, world_from_mapping
 
@@ -114,6 +115,7 @@ def config_from_args(args: argparse.Namespace) -> SimConfig:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of `sim-vehicle`; returns the exit code."""
+    watch_parent()
     args = build_parser().parse_args(argv)
     try:
         cfg = config_from_args(args)

@@ -1,7 +1,9 @@
 """Child processes of a mission (the simulator, one agent per vehicle): start, watch, stop them all.
 
 Every child gets its own process group, so stopping it also stops anything it started; `stop_all`
-sends SIGTERM, waits, then SIGKILLs what is left, so a run never leaves a process behind. A child
+sends SIGTERM, waits, then SIGKILLs what is left, so a run never leaves a process behind. Every child
+is on the supervisor's lifeline too (`flock_mav.lifeline`): should this process die without stopping
+them (SIGKILL, a crash), they stop themselves within seconds. A child
 that dies on its own is reported once (time, exit code), and the mission goes on.
 """
 
@@ -15,6 +17,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
+
+from flock_mav.lifeline import Lifeline
 
 
 @dataclass
@@ -41,12 +45,14 @@ class Supervisor:
     def __init__(self, clock: object = time.monotonic) -> None:
         self.children: list[Child] = []
         self._clock = clock
+        self._lifeline = Lifeline()
 
     def start(self, name: str, argv: list[str], log_path: Path, env: dict[str, str] | None = None) -> Child:
         """Start `argv` with stdout and stderr appended to `log_path`."""
         log = open(log_path, "ab")  # noqa: SIM115  (closed when the child is reaped)
         popen = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                 start_new_session=True, env={**os.environ, **(env or {})})
+                                 start_new_session=True, pass_fds=self._lifeline.pass_fds,
+                                 env=self._lifeline.env({**os.environ, **(env or {})}))
         child = Child(name, popen, log_path, self._clock(), _log=log)  # type: ignore[operator]
         self.children.append(child)
         return child

@@ -176,7 +176,7 @@ class MissionRunner:
         """Run the whole mission; the run folder is complete whatever happens."""
         wall0 = time.monotonic()
         loop = asyncio.get_running_loop()
-        for sig in (signal.SIGINT, signal.SIGTERM):
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):  # SIGHUP: the terminal closed, ssh dropped
             with contextlib.suppress(NotImplementedError, RuntimeError):
                 loop.add_signal_handler(sig, self._on_signal, sig)
         gcs: GroundStation | None = None
