@@ -4,7 +4,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test lint bench clean venv bytecode
+.PHONY: demo test lint bench soak clean venv bytecode
 
 venv: $(STAMP)
 
@@ -29,8 +29,12 @@ lint: $(STAMP)
 test: bytecode lint
 	$(BIN)/python -m pytest -q
 
+# Every benchmark but the hour-long soak (`make soak`); benchmarks/_*.py are their shared helpers.
 bench: bytecode
-	@for b in benchmarks/*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
+	@for b in benchmarks/[!_]*.py; do [ $$b = benchmarks/soak.py ] && continue; echo "== $$b"; $(BIN)/python $$b || exit 1; done
+
+soak: bytecode
+	$(BIN)/python benchmarks/soak.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .ruff_cache
