@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import tomllib
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -15,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from flock_mav.errors import ParameterError
-from flock_mav.obstacles import ConvexPolygon, Disc, Obstacle
+from flock_mav.obstacles import ConvexPolygon, Disc, Obstacle, distance
 from flock_mav.protocol.frames import ned_to_thesis
 from flock_mav.protocol.geodesy import GeoPoint
 from flock_mav.protocol.ports import DEFAULT_BASE_PORT, LOCALHOST
@@ -26,6 +27,76 @@ DEFAULT_ORIGIN = GeoPoint(-35.363261, 149.165230, 584.0)
 SCHEDULES = ("free", "fsync", "ssync", "async")
 LAYOUTS = ("grid", "line", "circle")
 STARTS = ("ground", "hover")
+ALTITUDE_MIN_M = 1.0
+ALTITUDE_MAX_M = 100.0
+"""Flight altitude above home, metres: the simulated vehicles' ceiling and floor."""
+RATE_MAX_HZ = 100.0
+"""Highest activation rate per vehicle."""
+
+
+# -- world rules: one function per fact, raising ParameterError(name, rule, value). The checks below
+# and mission validation (flock_mav.mission.spec) call the same functions with their own field
+# names, so a mission that validates is a world this simulator accepts.
+def check_altitude(name: str, altitude_m: float) -> None:
+    """Flight altitude above home within [ALTITUDE_MIN_M, ALTITUDE_MAX_M]."""
+    if not (math.isfinite(altitude_m) and ALTITUDE_MIN_M <= altitude_m <= ALTITUDE_MAX_M):
+        raise ParameterError(name, f"must be within [{ALTITUDE_MIN_M:g}, {ALTITUDE_MAX_M:g}] m", altitude_m)
+
+
+def check_rate(name: str, rate_hz: float) -> None:
+    """Activation rate per vehicle within (0, RATE_MAX_HZ]."""
+    if not (math.isfinite(rate_hz) and 0 < rate_hz <= RATE_MAX_HZ):
+        raise ParameterError(name, f"must be within (0, {RATE_MAX_HZ:g}] Hz", rate_hz)
+
+
+def check_share(name: str, share: float) -> None:
+    """A share of an interval, a rate or a length (jitter, rate_spread, arrive_share) within [0, 1)."""
+    if not (math.isfinite(share) and 0 <= share < 1):
+        raise ParameterError(name, "must be within [0, 1)", share)
+
+
+def check_k(name: str, k: int) -> None:
+    """k of the k-bounded schedules: an integer >= 1."""
+    if not (isinstance(k, int) and not isinstance(k, bool) and k >= 1):
+        raise ParameterError(name, "must be an integer >= 1", k)
+
+
+def check_speedup(name: str, speedup: float) -> None:
+    """Sim seconds per wall second: > 0, math.inf for as fast as possible."""
+    if not speedup > 0:  # also refuses NaN
+        raise ParameterError(name, "must be > 0 (or inf / max: as fast as possible)", speedup)
+
+
+def check_sensing(range_name: str, range_m: float, noise_name: str, noise_m: float) -> None:
+    """Sensor range > 0 (math.inf: unlimited) and noise finite and >= 0, metres."""
+    if not range_m > 0:
+        raise ParameterError(range_name, "must be > 0 (inf for unlimited)", range_m)
+    if not (math.isfinite(noise_m) and noise_m >= 0):
+        raise ParameterError(noise_name, "must be finite and >= 0", noise_m)
+
+
+def check_starts(starts_xy: np.ndarray, obstacles: Sequence[Obstacle], radius_m: float,
+                 start_field: Callable[[int], str], obstacle_field: Callable[[int], str]) -> None:
+    """Starts (thesis frame x east, y north, (n, 2) metres) finite, no two vehicles of radius
+    `radius_m` overlapping and none touching an obstacle; the field callables name vehicle i's start
+    and obstacle k in the caller's terms."""
+    pos = np.asarray(starts_xy, dtype=np.float64).reshape(-1, 2)
+    bad = np.flatnonzero(~np.isfinite(pos).all(axis=1))
+    if len(bad):
+        raise ParameterError(start_field(int(bad[0])), "must be finite", pos[bad[0]].tolist())
+    if len(pos) > 1:
+        d = np.sqrt(((pos[:, None, :] - pos[None, :, :]) ** 2).sum(-1))
+        d[np.triu_indices(len(pos))] = np.inf  # each pair once, as (later j, earlier i)
+        j, i = np.unravel_index(int(np.argmin(d)), d.shape)
+        if d[j, i] < 2 * radius_m:
+            raise ParameterError(start_field(int(j)), f"vehicles {i} and {j} overlap at the start: "
+                                 f"{d[j, i]:.3g} m apart, less than 2 x radius {radius_m:g} m")
+    for k, ob in enumerate(obstacles):
+        for i, p in enumerate(pos):
+            gap = distance(ob, p)
+            if gap < radius_m:
+                raise ParameterError(obstacle_field(k), f"vehicle {i} starts {gap:.3g} m from it, within the "
+                                     f"vehicle radius {radius_m:g} m: it would collide at take-off")
 
 
 @dataclass(frozen=True)
@@ -149,8 +220,7 @@ def _check(c: SimConfig, where: str = "") -> None:
     if c.start not in STARTS:
         raise bad("vehicles.start", f"must be one of {', '.join(STARTS)}", c.start)
     _positive(bad, "vehicles.spacing_m", c.spacing_m)
-    if not (math.isfinite(c.start_altitude_m) and 1.0 <= c.start_altitude_m <= 100.0):
-        raise bad("vehicles.altitude_m", "must be within [1, 100] m", c.start_altitude_m)
+    check_altitude("vehicles.altitude_m", c.start_altitude_m)
     v = c.vehicle
     _positive(bad, "vehicles.radius_m", v.radius_m)
     _positive(bad, "vehicles.mass_kg", v.mass_kg)
@@ -164,25 +234,16 @@ def _check(c: SimConfig, where: str = "") -> None:
             raise bad(name, "must be within [0, 30] m/s", value)
     if not math.isfinite(c.wind.from_deg):
         raise bad("wind.from_deg", "must be finite", c.wind.from_deg)
-    if not (c.sensing.range_m > 0):
-        raise bad("sensing.range_m", "must be > 0 (inf for unlimited)", c.sensing.range_m)
-    if not (math.isfinite(c.sensing.noise_m) and c.sensing.noise_m >= 0):
-        raise bad("sensing.noise_m", "must be finite and >= 0", c.sensing.noise_m)
+    check_sensing("sensing.range_m", c.sensing.range_m, "sensing.noise_m", c.sensing.noise_m)
     s = c.schedule
     if s.model not in SCHEDULES:
         raise bad("schedule.model", f"must be one of {', '.join(SCHEDULES)}", s.model)
-    if not (math.isfinite(s.rate_hz) and 0 < s.rate_hz <= 100):
-        raise bad("schedule.rate_hz", "must be within (0, 100]", s.rate_hz)
-    if not (0 <= s.rate_spread < 1):
-        raise bad("schedule.rate_spread", "must be within [0, 1)", s.rate_spread)
-    if not (0 <= s.jitter < 1):
-        raise bad("schedule.jitter", "must be within [0, 1)", s.jitter)
-    if not (isinstance(s.k, int) and s.k >= 1):
-        raise bad("schedule.k", "must be an integer >= 1", s.k)
+    check_rate("schedule.rate_hz", s.rate_hz)
+    for name in ("rate_spread", "jitter", "arrive_share"):
+        check_share(f"schedule.{name}", getattr(s, name))
+    check_k("schedule.k", s.k)
     for name in ("answer_timeout_s", "move_timeout_s", "arrive_radius_m", "arrive_speed_m_s"):
         _positive(bad, f"schedule.{name}", getattr(s, name))
-    if not (math.isfinite(s.arrive_share) and 0 <= s.arrive_share < 1):
-        raise bad("schedule.arrive_share", "must be within [0, 1) (0: arrive_radius_m alone)", s.arrive_share)
     if not (math.isfinite(s.resend_s) and s.resend_s >= 0):
         raise bad("schedule.resend_s", "must be finite and >= 0 (0: never resend)", s.resend_s)
     if not (isinstance(c.control_hz, int) and 10 <= c.control_hz <= 1000 and 1_000_000 % c.control_hz == 0):
@@ -191,22 +252,16 @@ def _check(c: SimConfig, where: str = "") -> None:
         raise bad("physics.hz", f"must be a multiple of control_hz ({c.control_hz}) and <= 4000", c.physics_hz)
     if not (math.isfinite(c.truth_rate_hz) and 0 < c.truth_rate_hz <= c.control_hz):
         raise bad("truth.rate_hz", f"must be within (0, control_hz = {c.control_hz}]", c.truth_rate_hz)
-    if not (c.speedup > 0):
-        raise bad("speedup", "must be > 0 (or max)", c.speedup)
+    check_speedup("speedup", c.speedup)
     if not (isinstance(c.base_port, int) and (c.base_port == 0 or 1024 <= c.base_port <= 65535)):
         raise bad("base_port", "must be 0 (automatic) or within [1024, 65535]", c.base_port)
     if c.base_port and c.base_port + 10 * (c.count - 1) + 2 > 65535:
         raise bad("base_port", f"leaves no room for {c.count} vehicles below port 65535", c.base_port)
     if c.duration_s is not None and not (c.duration_s > 0):
         raise bad("duration_s", "must be > 0", c.duration_s)
-    pos = c.start_positions()
-    if not np.isfinite(pos).all():
-        raise bad("vehicles.positions_ne_m", "must be finite", None)
-    d = np.sqrt(((pos[:, None, :] - pos[None, :, :]) ** 2).sum(-1))
-    d[np.diag_indices(len(pos))] = np.inf
-    if len(pos) > 1 and d.min() < 2 * v.radius_m:
-        i, j = np.unravel_index(int(np.argmin(d)), d.shape)
-        raise bad("vehicles.positions_ne_m", f"vehicles {i} and {j} overlap at the start", float(d.min()))
+    check_starts(ned_to_thesis(c.start_positions()), c.obstacles, v.radius_m,
+                 (lambda i: f"vehicles.positions_ne_m[{i}]") if c.starts_ne else (lambda i: "vehicles.spacing_m"),
+                 lambda k: f"obstacles[{k}]")
 
 
 def _positive(bad: Any, name: str, value: float) -> None:

@@ -2,22 +2,43 @@
 
 Every error names the file, the field and the rule (MissionError). Positions in a mission file are
 metres east and north of the mission origin (`[origin]`, lat/lon/alt), the thesis frame's axes.
+The simulator's limits (altitude, rates, start spacing, obstacles clear of the starts, origin) are
+checked here with the simulator's own rule functions (sim_vehicle.config), so that a mission that
+validates is a world the simulator accepts, and an error names the mission's own field.
 """
 
 from __future__ import annotations
 
+import argparse
+import contextlib
 import dataclasses
 import math
 import tomllib
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from flock_mav import algorithms
 from flock_mav.algorithms.base import params_from_mapping
 from flock_mav.config_file import FileFieldError, TableReader
 from flock_mav.errors import ParameterError
+from flock_mav.lcm.layouts import make_layout
 from flock_mav.obstacles import ConvexPolygon, Disc, Obstacle
+from flock_mav.protocol.geodesy import GeoPoint
+from flock_mav.protocol.identity import UNIQUE_SYSIDS
+from sim_vehicle.config import (
+    VehicleSpec,
+    check_altitude,
+    check_k,
+    check_rate,
+    check_sensing,
+    check_share,
+    check_speedup,
+    check_starts,
+)
 
 SCHEDULES = ("free", "fsync", "ssync", "async")
 STILL_SIGMAS = 6.0
@@ -54,6 +75,13 @@ class Vehicles:
     seed: int = 0
     altitude_m: float = 10.0
     start: tuple[tuple[float, float], ...] = ()
+
+    def positions(self) -> np.ndarray:
+        """(count, 2) start (= home) of each vehicle, thesis frame (east, north) about the mission origin."""
+        if self.start:
+            return np.asarray(self.start, dtype=np.float64)
+        pts = make_layout(self.layout, self.count, self.spacing_m, np.random.default_rng(self.seed))
+        return pts - pts.mean(axis=0)
 
 
 @dataclass(frozen=True)
@@ -161,20 +189,19 @@ def parse_mission(raw: dict[str, Any], file: str = "<mission>") -> Mission:
     top = _Reader(file, raw)
     name = top.get("name", str)
     description = top.get("description", str, "")
-    duration_s = top.number("duration_s", gt=0)
+    duration_s = top.number("duration_s")
 
     o = top.table_of("origin")
-    origin = Origin(o.number("lat_deg", 35.0, ge=-90, le=90), o.number("lon_deg", 139.0, ge=-180, le=180),
-                    o.number("alt_m", 0.0))
+    origin = Origin(o.number("lat_deg", 35.0), o.number("lon_deg", 139.0), o.number("alt_m", 0.0))
     o.done()
 
     v = top.table_of("vehicles")
     count = v.integer("count", ge=1)
-    if count > 254:
-        raise v.fail("count", "at most 254 vehicles (MAVLink system ids 1..254)")
+    if count > UNIQUE_SYSIDS:
+        raise v.fail("count", f"at most {UNIQUE_SYSIDS} vehicles (MAVLink system ids 1..{UNIQUE_SYSIDS})")
     vehicles = Vehicles(
         count=count, layout=v.choice("layout", LAYOUTS, "polygon"), spacing_m=v.number("spacing_m", 5.0, gt=0),
-        seed=v.integer("seed", 0), altitude_m=v.number("altitude_m", 10.0, gt=0), start=v.points("start"),
+        seed=v.integer("seed", 0), altitude_m=v.number("altitude_m", 10.0), start=v.points("start"),
     )
     if vehicles.start and len(vehicles.start) != count:
         raise v.fail("start", f"needs exactly count = {count} points (got {len(vehicles.start)})")
@@ -191,24 +218,14 @@ def parse_mission(raw: dict[str, Any], file: str = "<mission>") -> Mission:
 
     s = top.table_of("schedule")
     schedule = Schedule(
-        kind=s.choice("kind", SCHEDULES, "free"), k=s.integer("k", 1, ge=1),
-        rate_hz=s.number("rate_hz", 2.0, gt=0),
-        rate_spread=s.number("rate_spread", 0.0, ge=0, le=0.95),
-        jitter=s.number("jitter", 0.1, ge=0, le=0.95), speedup=s.number("speedup", 1.0, gt=0),
-        lockstep=s.get("lockstep", bool, False), seed=s.integer("seed", 0),
-        arrive_share=s.number("arrive_share", 0.0, ge=0, le=0.95),
+        kind=s.choice("kind", SCHEDULES, "free"), k=s.integer("k", 1), rate_hz=s.number("rate_hz", 2.0),
+        rate_spread=s.number("rate_spread", 0.0), jitter=s.number("jitter", 0.1), speedup=s.number("speedup", 1.0),
+        lockstep=s.get("lockstep", bool, False), seed=s.integer("seed", 0), arrive_share=s.number("arrive_share", 0.0),
     )
     s.done()
 
-    try:
-        params = params_from_mapping(alg.Params, p, where=f"{file}: algorithm.params")
-        if hasattr(params, "k") and "k" not in p:
-            params = params_from_mapping(alg.Params, {**p, "k": schedule.k}, where=f"{file}: algorithm.params")
-    except ParameterError as exc:
-        raise MissionError(file, exc.parameter.removeprefix(f"{file}: "), exc.rule) from None
-
     se = top.table_of("sensing")
-    sensing = Sensing(range_m=se.number("range_m", None, gt=0), noise_m=se.number("noise_m", 0.0, ge=0))
+    sensing = Sensing(range_m=se.number("range_m", None), noise_m=se.number("noise_m", 0.0))
     se.done()
 
     lp = top.table_of("leader")
@@ -218,21 +235,8 @@ def parse_mission(raw: dict[str, Any], file: str = "<mission>") -> Mission:
     )
     lp.done()
 
-    names = {f.name for f in dataclasses.fields(params)}
-    if sensing.noise_m > 0 and "still_m" in names and "still_m" not in p:
-        # Algorithm 1 with noise (docs/thesis-notes.md): a motionless vehicle seems to move by about
-        # sqrt(2)*sigma per axis between two Looks, hardly ever 6 sigma; the params check the rest
-        still = STILL_SIGMAS * sensing.noise_m
-        try:
-            params = dataclasses.replace(params, still_m=still)
-        except ParameterError as exc:
-            raise MissionError(file, "sensing.noise_m", f"too large for the algorithm's failure detector: "
-                               f"{STILL_SIGMAS:g} x noise = {still:g} m breaks {exc.parameter}: {exc.rule}") from None
-    if leader.heading_deg is not None and "heading_rad" in names:
-        # navigation heading (clockwise from north) -> thesis angle (counter-clockwise from east)
-        params = dataclasses.replace(params, heading_rad=math.radians(90.0 - leader.heading_deg))
     obstacles = tuple(_obstacle(file, i, ob) for i, ob in enumerate(top.get("obstacles", list, [])))
-    faults = tuple(_fault(file, i, f, count, duration_s) for i, f in enumerate(top.get("faults", list, [])))
+    faults = tuple(_fault(file, i, f, count) for i, f in enumerate(top.get("faults", list, [])))
 
     c = top.table_of("criteria")
     criteria = Criteria(
@@ -251,15 +255,116 @@ def parse_mission(raw: dict[str, Any], file: str = "<mission>") -> Mission:
     c.done()
     top.done()
 
+    mission = Mission(name=name, source=file, duration_s=duration_s, origin=origin, vehicles=vehicles,
+                      algorithm=alg_name, params=None, schedule=schedule, leader=leader, sensing=sensing,
+                      obstacles=obstacles, faults=faults, criteria=criteria, description=description, raw=raw)
+    check_mission(mission)
+    return dataclasses.replace(mission, params=_params(mission, alg, p))
+
+
+def _params(m: Mission, alg: Any, p: dict[str, Any]) -> Any:
+    """The algorithm's parameters: the file's, with k, still_m and heading_rad derived from the mission."""
+    file = m.source
     try:
-        crashes = sum(1 for f in faults if f.kind == "crash")
-        alg.check(params, count, crashes)
+        params = params_from_mapping(alg.Params, p, where=f"{file}: algorithm.params")
+        if hasattr(params, "k") and "k" not in p:
+            params = params_from_mapping(alg.Params, {**p, "k": m.schedule.k}, where=f"{file}: algorithm.params")
+    except ParameterError as exc:
+        raise MissionError(file, exc.parameter.removeprefix(f"{file}: "), exc.rule) from None
+    names = {f.name for f in dataclasses.fields(params)}
+    if m.sensing.noise_m > 0 and "still_m" in names and "still_m" not in p:
+        # Algorithm 1 with noise (docs/thesis-notes.md): a motionless vehicle seems to move by about
+        # sqrt(2)*sigma per axis between two Looks, hardly ever 6 sigma; the params check the rest
+        still = STILL_SIGMAS * m.sensing.noise_m
+        try:
+            params = dataclasses.replace(params, still_m=still)
+        except ParameterError as exc:
+            raise MissionError(file, "sensing.noise_m", f"too large for the algorithm's failure detector: "
+                               f"{STILL_SIGMAS:g} x noise = {still:g} m breaks {exc.parameter}: {exc.rule}") from None
+    if m.leader.heading_deg is not None and "heading_rad" in names:
+        # navigation heading (clockwise from north) -> thesis angle (counter-clockwise from east)
+        params = dataclasses.replace(params, heading_rad=math.radians(90.0 - m.leader.heading_deg))
+    try:
+        alg.check(params, m.vehicles.count, sum(1 for f in m.faults if f.kind == "crash"))
     except ParameterError as exc:
         raise MissionError(file, f"algorithm.params.{exc.parameter}", exc.rule) from None
+    return params
 
-    return Mission(name=name, source=file, duration_s=duration_s, origin=origin, vehicles=vehicles,
-                   algorithm=alg_name, params=params, schedule=schedule, leader=leader, sensing=sensing,
-                   obstacles=obstacles, faults=faults, criteria=criteria, description=description, raw=raw)
+
+@contextlib.contextmanager
+def _as_mission_error(file: str, prefix: str = "") -> Iterator[None]:
+    """Turn a rule function's ParameterError into the mission's MissionError (field = prefix + its name)."""
+    try:
+        yield
+    except ParameterError as exc:
+        shown = "" if exc.value is None else f" (got {exc.value!r})"
+        raise MissionError(file, f"{prefix}{exc.parameter}", f"{exc.rule}{shown}") from None
+
+
+def check_mission(m: Mission) -> None:
+    """The rules between fields and the simulator's own rules (sim_vehicle.config), on a whole mission:
+    MissionError naming the mission's field. parse_mission and with_overrides both end here."""
+    file = m.source
+    if not m.duration_s > 0:
+        raise MissionError(file, "duration_s", f"must be > 0 (got {m.duration_s:g})")
+    for i, f in enumerate(m.faults):
+        if f.at_s > m.duration_s:
+            raise MissionError(file, f"faults[{i}].at_s", f"is after the mission ends (duration_s = {m.duration_s:g})")
+    with _as_mission_error(file, "origin."):
+        GeoPoint(m.origin.lat_deg, m.origin.lon_deg, m.origin.alt_m)
+    s = m.schedule
+    with _as_mission_error(file):
+        check_k("schedule.k", s.k)
+        check_rate("schedule.rate_hz", s.rate_hz)
+        for name in ("rate_spread", "jitter", "arrive_share"):
+            check_share(f"schedule.{name}", getattr(s, name))
+        check_speedup("schedule.speedup", s.speedup)
+        check_sensing("sensing.range_m", math.inf if m.sensing.range_m is None else m.sensing.range_m,
+                      "sensing.noise_m", m.sensing.noise_m)
+        check_altitude("vehicles.altitude_m", m.vehicles.altitude_m)
+    with _as_mission_error(file, "vehicles."):
+        starts = m.vehicles.positions()  # a random layout that cannot be placed: ParameterError("layout")
+    with _as_mission_error(file):
+        check_starts(starts, m.obstacles, VehicleSpec().radius_m,
+                     (lambda i: f"vehicles.start[{i}]") if m.vehicles.start else (lambda i: "vehicles.spacing_m"),
+                     lambda k: f"obstacles[{k}]")
+
+
+_OVERRIDES = {"speedup": ("schedule", "speedup", "--speedup"), "lockstep": ("schedule", "lockstep", "--lockstep"),
+              "duration_s": (None, "duration_s", "--duration")}
+
+
+def with_overrides(m: Mission, **changes: Any) -> Mission:
+    """`m` with the non-None command-line overrides (speedup, lockstep, duration_s) applied and the
+    mission validated again; MissionError naming the flag and the field it overrides."""
+    given = {k: v for k, v in changes.items() if v is not None}
+    unknown = sorted(set(given) - set(_OVERRIDES))
+    if unknown:
+        raise TypeError(f"with_overrides: no override {unknown[0]!r}; known: {', '.join(_OVERRIDES)}")
+    schedule = dataclasses.replace(m.schedule, **{k: v for k, v in given.items() if _OVERRIDES[k][0] == "schedule"})
+    out = dataclasses.replace(m, schedule=schedule, **{k: v for k, v in given.items() if _OVERRIDES[k][0] is None})
+    try:
+        check_mission(out)
+    except MissionError as exc:
+        for key in given:
+            table, name, flag = _OVERRIDES[key]
+            if exc.field == (f"{table}.{name}" if table else name):
+                raise MissionError(m.source, f"{flag} (overrides {exc.field})", exc.rule) from None
+        raise
+    return out
+
+
+def speedup_arg(text: str) -> float:
+    """argparse type of a --speedup flag: a number by the simulator's speed-up rule, or max / inf."""
+    try:
+        value = math.inf if text.strip().lower() in ("max", "inf") else float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number or 'max': {text!r}") from None
+    try:
+        check_speedup("--speedup", value)
+    except ParameterError as exc:
+        raise argparse.ArgumentTypeError(f"{exc.rule} (got {text})") from None
+    return value
 
 
 def _obstacle(file: str, i: int, raw: Any) -> Obstacle:
@@ -281,14 +386,12 @@ def _obstacle(file: str, i: int, raw: Any) -> Obstacle:
     return ob
 
 
-def _fault(file: str, i: int, raw: Any, count: int, duration_s: float) -> Fault:
+def _fault(file: str, i: int, raw: Any, count: int) -> Fault:
     if not isinstance(raw, dict):
         raise MissionError(file, f"faults[{i}]", "must be a table")
     r = _Reader(file, raw, f"faults[{i}].")
     kind = r.choice("kind", FAULT_KINDS)
     at_s = r.number("at_s", ge=0)
-    if at_s > duration_s:
-        raise r.fail("at_s", f"is after the mission ends (duration_s = {duration_s:g})")
     vehicle = r.get("vehicle", (int, str), None)
     if isinstance(vehicle, str) and vehicle != "leader":
         raise r.fail("vehicle", 'must be a vehicle index or "leader"')

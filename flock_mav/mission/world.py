@@ -12,7 +12,6 @@ from typing import Any
 
 import numpy as np
 
-from flock_mav.lcm.layouts import make_layout
 from flock_mav.mission.spec import Mission
 from flock_mav.obstacles import ConvexPolygon, Disc
 from flock_mav.protocol.frames import thesis_to_ned
@@ -21,11 +20,7 @@ from flock_mav.protocol.geodesy import GeoPoint, TangentPlane
 
 def start_positions(m: Mission) -> np.ndarray:
     """(n, 2) start (= home) of each vehicle, thesis frame (east, north) about the mission origin."""
-    if m.vehicles.start:
-        return np.asarray(m.vehicles.start, dtype=np.float64)
-    rng = np.random.default_rng(m.vehicles.seed)
-    pts = make_layout(m.vehicles.layout, m.vehicles.count, m.vehicles.spacing_m, rng)
-    return pts - pts.mean(axis=0)
+    return m.vehicles.positions()
 
 
 def path_latlon(m: Mission) -> list[tuple[float, float]]:

@@ -1,0 +1,135 @@
+"""One set of rules: what the simulator refuses, `flock-mav check` refuses before anything starts,
+naming the mission's own field; command-line overrides go through the same validation."""
+
+import argparse
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from flock_mav.errors import ParameterError
+from flock_mav.mission import MissionError, load_mission
+from flock_mav.mission.spec import speedup_arg, with_overrides
+from flock_mav.mission.world import world_document
+from sim_vehicle.config import world_from_mapping
+
+MISSIONS = Path(__file__).resolve().parent.parent / "missions"
+BASE = (MISSIONS / "ft-async-crash.toml").read_text(encoding="utf-8")
+START = "start = [[-2.051, 8.988], [5.748, 7.208], [-8.306, 4.000], [9.219, -0.000]"
+OBSTACLE_ON_VEHICLE_3 = '\n[[obstacles]]\ntype = "disc"\ncenter = [30.0, 0.0]\nradius_m = 1.0\n' \
+                        '\n[[obstacles]]\ntype = "disc"\ncenter = [9.219, 0.0]\nradius_m = 1.0\n'
+
+# (what is wrong, change to ft-async-crash.toml, the mission field the error must name, words of the rule)
+BROKEN = [
+    ("altitude 100 km", ("altitude_m = 10.0", "altitude_m = 100000.0"), "vehicles.altitude_m", "within [1, 100] m"),
+    ("rate 1e9 Hz", ("rate_hz = 5.0", "rate_hz = 1e9"), "schedule.rate_hz", "within (0, 100] Hz"),
+    ("duplicate start", (START, START.replace("[9.219, -0.000]", "[-8.306, 4.000]")), "vehicles.start[3]",
+     "vehicles 2 and 3 overlap"),
+    ("latitude 90", ("lat_deg = -35.363261", "lat_deg = 90.0"), "origin.lat_deg", "[-89, 89]"),
+    ("obstacle over a start", ("[criteria]", OBSTACLE_ON_VEHICLE_3 + "\n[criteria]"), "obstacles[1]",
+     "vehicle 3 starts"),
+]
+
+
+def _mission(tmp_path: Path, old: str, new: str, name: str = "m.toml") -> Path:
+    assert BASE.count(old) == 1
+    path = tmp_path / name
+    path.write_text(BASE.replace(old, new), encoding="utf-8")
+    return path
+
+
+@pytest.mark.parametrize(("what", "change", "field", "rule"), BROKEN, ids=[b[0] for b in BROKEN])
+def test_check_refuses_what_the_simulator_would_refuse_naming_the_missions_field(tmp_path, what, change, field,
+                                                                                 rule):
+    path = _mission(tmp_path, *change)
+    p = subprocess.run([sys.executable, "-m", "flock_mav", "check", str(path)], capture_output=True, text=True,
+                       timeout=60, check=False)
+    assert p.returncode == 2, p.stdout
+    assert f"{path}: {field}: " in p.stderr and rule in p.stderr, p.stderr
+    assert "world.toml" not in p.stderr and "Traceback" not in p.stderr
+    with pytest.raises(MissionError) as err:
+        load_mission(path)
+    assert err.value.field == field
+
+
+def test_the_simulator_refuses_the_same_worlds_by_the_same_rules(tmp_path):
+    """The world the mission would generate with the broken value: the simulator's own check says the
+    same rule (one rule function), in the world file's own field names."""
+    good = load_mission(MISSIONS / "ft-async-crash.toml")
+    doc = world_document(good)
+    doc["vehicles"]["altitude_m"] = 100000.0
+    with pytest.raises(ParameterError) as sim_err:
+        world_from_mapping(doc)
+    with pytest.raises(MissionError) as mission_err:
+        load_mission(_mission(tmp_path, *BROKEN[0][1]))
+    assert sim_err.value.parameter == "vehicles.altitude_m"
+    assert mission_err.value.rule.startswith(sim_err.value.rule)
+
+    doc = world_document(good)
+    north, east = doc["vehicles"]["positions_ne_m"][3]
+    doc["obstacles"] = [{"kind": "disc", "north_m": north + 0.1, "east_m": east, "radius_m": 0.05}]
+    with pytest.raises(ParameterError) as sim_err:
+        world_from_mapping(doc)
+    assert sim_err.value.parameter == "obstacles[0]" and "vehicle 3 starts" in sim_err.value.rule
+
+    doc = world_document(good)
+    doc["vehicles"]["positions_ne_m"][5] = doc["vehicles"]["positions_ne_m"][1]
+    with pytest.raises(ParameterError) as sim_err:
+        world_from_mapping(doc)
+    assert sim_err.value.parameter == "vehicles.positions_ne_m[5]" and "vehicles 1 and 5 overlap" in sim_err.value.rule
+
+
+@pytest.mark.parametrize("mission", sorted(MISSIONS.glob("*.toml")), ids=lambda p: p.stem)
+def test_every_shipped_mission_is_a_world_the_simulator_accepts(mission):
+    world_from_mapping(world_document(load_mission(mission)))
+
+
+def test_a_generated_layout_too_tight_names_the_spacing(tmp_path):
+    path = tmp_path / "tight.toml"
+    path.write_text('name = "t"\nduration_s = 10\n[vehicles]\ncount = 4\nlayout = "line"\nspacing_m = 0.3\n'
+                    '[algorithm]\nname = "move-right"\n', encoding="utf-8")
+    with pytest.raises(MissionError) as err:
+        load_mission(path)
+    assert err.value.field == "vehicles.spacing_m" and "overlap" in err.value.rule
+    path.write_text(path.read_text(encoding="utf-8").replace("spacing_m = 0.3", "spacing_m = 0.6"), encoding="utf-8")
+    world_from_mapping(world_document(load_mission(path)))
+
+
+@pytest.mark.parametrize(("changes", "field", "rule"), [
+    ({"speedup": -3.0}, "--speedup (overrides schedule.speedup)", "must be > 0"),
+    ({"speedup": 0.0}, "--speedup (overrides schedule.speedup)", "must be > 0"),
+    ({"speedup": math.nan}, "--speedup (overrides schedule.speedup)", "must be > 0"),
+    ({"duration_s": -1.0}, "--duration (overrides duration_s)", "must be > 0"),
+    ({"duration_s": 30.0}, "faults[0].at_s", "after the mission ends (duration_s = 30)"),
+])
+def test_overrides_go_through_the_missions_validation(changes, field, rule):
+    m = load_mission(MISSIONS / "ft-async-crash.toml")
+    with pytest.raises(MissionError) as err:
+        with_overrides(m, **changes)
+    assert err.value.field == field and rule in err.value.rule
+    assert err.value.file == m.source
+
+
+def test_valid_overrides_apply():
+    m = load_mission(MISSIONS / "ft-async-crash.toml")
+    assert with_overrides(m, speedup=None) == m
+    fast = with_overrides(m, speedup=math.inf, lockstep=True, duration_s=120.0)
+    assert (fast.schedule.speedup, fast.schedule.lockstep, fast.duration_s) == (math.inf, True, 120.0)
+    assert fast.params == m.params and fast.vehicles == m.vehicles
+    with pytest.raises(TypeError, match="no override 'altitude'"):
+        with_overrides(m, altitude=3.0)
+
+
+def test_the_speedup_flag_is_refused_by_argparse_before_anything_starts(capsys):
+    p = argparse.ArgumentParser(prog="flock-mav run")
+    p.add_argument("--speedup", type=speedup_arg)
+    assert p.parse_args(["--speedup", "2.5"]).speedup == 2.5
+    assert p.parse_args(["--speedup", "max"]).speedup == math.inf
+    for bad in ("-3", "0", "nan", "fast"):
+        with pytest.raises(SystemExit) as exit_:
+            p.parse_args(["--speedup", bad])
+        assert exit_.value.code == 2
+        err = capsys.readouterr().err
+        assert "argument --speedup" in err and ("must be > 0" in err or "not a number" in err), err
