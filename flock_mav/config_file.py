@@ -3,8 +3,11 @@ dotted field and the rule, through the caller's own error class."""
 
 from __future__ import annotations
 
+import errno
 import math
+import tomllib
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 from flock_mav.errors import FlockMavError
@@ -16,6 +19,42 @@ class FileFieldError(FlockMavError, ValueError):
     def __init__(self, file: str, fieldname: str, rule: str) -> None:
         self.file, self.field, self.rule = file, fieldname, rule
         super().__init__(f"{file}: {fieldname}: {rule}")
+
+
+MISSING = "does not exist"
+"""read_toml's rule for a file that is not there."""
+MAX_FILE_BYTES = 16 * 1024 * 1024
+"""The largest mission or sweep file read; anything bigger (or endless, like /dev/zero) is refused."""
+
+
+def read_toml(path: str | Path, error: type[FileFieldError] = FileFieldError) -> dict[str, Any]:
+    """The TOML document in file `path`; a missing, unreadable, binary, non-UTF-8 or invalid file
+    raises `error` naming the path and the reason (field "(file)" or "(syntax)")."""
+    file = str(path)
+    try:
+        with open(path, "rb") as f:
+            data = f.read(MAX_FILE_BYTES + 1)
+    except FileNotFoundError:
+        raise error(file, "(file)", MISSING) from None
+    except IsADirectoryError:
+        raise error(file, "(file)", "is a folder, not a file") from None
+    except OSError as exc:
+        hint = " (check its permissions)" if exc.errno in (errno.EACCES, errno.EPERM) else ""
+        raise error(file, "(file)", f"cannot be read: {exc.strerror or exc}{hint}") from None
+    if len(data) > MAX_FILE_BYTES:
+        raise error(file, "(file)", f"is larger than {MAX_FILE_BYTES // (1024 * 1024)} MiB: not a TOML file")
+    if b"\0" in data:
+        raise error(file, "(file)", f"is a binary file, not TOML text (NUL byte at offset {data.index(0)})")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data[:exc.start].count(b"\n") + 1
+        raise error(file, "(file)", f"is not UTF-8 text (byte 0x{data[exc.start]:02x} at offset {exc.start}, "
+                    f"line {line}); TOML files are UTF-8") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise error(file, "(syntax)", f"not valid TOML: {exc}") from None
 
 
 class TableReader:

@@ -7,7 +7,6 @@ ParameterError naming the file, the field and the rule, before anything is start
 from __future__ import annotations
 
 import math
-import tomllib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -15,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from flock_mav.config_file import MISSING, FileFieldError, read_toml
 from flock_mav.errors import ParameterError
 from flock_mav.obstacles import ConvexPolygon, Disc, Obstacle, distance
 from flock_mav.protocol.frames import ned_to_thesis
@@ -273,11 +273,10 @@ def load_world(path: str | Path, **overrides: Any) -> SimConfig:
     """The config described by world file `path`, with keyword `overrides` (CLI flags) applied last."""
     p = Path(path)
     try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ParameterError(str(p), "world file not found") from None
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise ParameterError(str(p), f"not a readable TOML file: {exc}") from None
+        data = read_toml(p)
+    except FileFieldError as exc:
+        raise ParameterError(str(p), "world file not found" if exc.rule == MISSING
+                             else f"not a readable TOML file: {exc.rule}") from None
     try:
         return world_from_mapping(data, **overrides)
     except ParameterError as exc:

@@ -13,7 +13,6 @@ import argparse
 import contextlib
 import dataclasses
 import math
-import tomllib
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,7 +22,7 @@ import numpy as np
 
 from flock_mav import algorithms
 from flock_mav.algorithms.base import params_from_mapping
-from flock_mav.config_file import FileFieldError, TableReader
+from flock_mav.config_file import FileFieldError, TableReader, read_toml
 from flock_mav.errors import ParameterError
 from flock_mav.lcm.layouts import make_layout
 from flock_mav.obstacles import ConvexPolygon, Disc, Obstacle
@@ -172,16 +171,8 @@ class Mission:
 
 
 def load_mission(path: str | Path) -> Mission:
-    """Read and validate a mission file; MissionError on the first broken rule."""
-    path = Path(path)
-    file = str(path)
-    try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise MissionError(file, "(file)", "does not exist") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise MissionError(file, "(syntax)", f"not valid TOML: {exc}") from None
-    return parse_mission(raw, file)
+    """Read and validate a mission file; MissionError on the first broken rule (or an unreadable file)."""
+    return parse_mission(read_toml(path, MissionError), str(path))
 
 
 def parse_mission(raw: dict[str, Any], file: str = "<mission>") -> Mission:

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from flock_mav.config_file import FileFieldError, TableReader
+from flock_mav.config_file import FileFieldError, TableReader, read_toml
 
 KINDS = ("engine", "mission")
 SOURCES = ("engine", "alg", "review", "mission")
@@ -119,14 +119,7 @@ def load_sweep(path: str | Path, overrides: Sequence[str] = (), seeds: int | Non
     """Read and validate a sweep file, after applying `--set NAME=VALUE` overrides and `--seeds N`."""
     path = Path(path)
     file = str(path)
-    try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise SweepError(file, "(file)", "does not exist") from None
-    except IsADirectoryError:
-        raise SweepError(file, "(file)", "is a folder, not a sweep file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise SweepError(file, "(syntax)", f"not valid TOML: {exc}") from None
+    raw = read_toml(path, SweepError)
     raw = apply_overrides(raw, overrides, file)
     if seeds is not None:
         if seeds < 1:
@@ -293,11 +286,9 @@ def _base(file: str, raw: dict[str, Any], kind: str, base_dir: Path) -> dict[str
             raise SweepError(file, "base.mission", "must be the path of a mission file")
         path = (base_dir / mission) if not Path(mission).is_absolute() else Path(mission)
         try:
-            flat.update(flatten(tomllib.loads(path.read_text(encoding="utf-8"))))
-        except FileNotFoundError:
-            raise SweepError(file, "base.mission", f"{path} does not exist") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise SweepError(file, "base.mission", f"{path} is not valid TOML: {exc}") from None
+            flat.update(flatten(read_toml(path, SweepError)))
+        except SweepError as exc:
+            raise SweepError(file, "base.mission", f"{exc.file}: {exc.rule}") from None
     for key, value in flatten(raw).items():
         if _is_expr(value):
             text = value["expr"]
