@@ -18,7 +18,7 @@ from flock_mav.config_file import MISSING, FileFieldError, read_toml
 from flock_mav.errors import ParameterError
 from flock_mav.obstacles import ConvexPolygon, Disc, Obstacle, distance
 from flock_mav.protocol.frames import ned_to_thesis
-from flock_mav.protocol.geodesy import GeoPoint
+from flock_mav.protocol.geodesy import GeoPoint, TangentPlane
 from flock_mav.protocol.ports import DEFAULT_BASE_PORT, LOCALHOST
 
 DEFAULT_ORIGIN = GeoPoint(-35.363261, 149.165230, 584.0)
@@ -73,6 +73,18 @@ def check_sensing(range_name: str, range_m: float, noise_name: str, noise_m: flo
         raise ParameterError(range_name, "must be > 0 (inf for unlimited)", range_m)
     if not (math.isfinite(noise_m) and noise_m >= 0):
         raise ParameterError(noise_name, "must be finite and >= 0", noise_m)
+
+
+def check_homes(origin: GeoPoint, starts_ne: np.ndarray, start_field: Callable[[int], str]) -> None:
+    """Every vehicle's home (its start, NED metres about `origin`) a valid GeoPoint: the autopilot
+    reports it and the agent works about it."""
+    lat, lon, _ = TangentPlane(origin).to_global(*np.asarray(starts_ne, dtype=np.float64).reshape(-1, 2).T)
+    for i, (la, lo) in enumerate(zip(np.atleast_1d(lat), np.atleast_1d(lon), strict=True)):
+        try:
+            GeoPoint(float(la), float(lo), origin.alt_m)
+        except ParameterError as exc:
+            raise ParameterError(start_field(i), f"vehicle {i}'s home (lat {float(la):.6f}, lon {float(lo):.6f}) "
+                                 f"is out of range: {exc.parameter} {exc.rule}") from None
 
 
 def check_starts(starts_xy: np.ndarray, obstacles: Sequence[Obstacle], radius_m: float,
@@ -259,9 +271,9 @@ def _check(c: SimConfig, where: str = "") -> None:
         raise bad("base_port", f"leaves no room for {c.count} vehicles below port 65535", c.base_port)
     if c.duration_s is not None and not (c.duration_s > 0):
         raise bad("duration_s", "must be > 0", c.duration_s)
-    check_starts(ned_to_thesis(c.start_positions()), c.obstacles, v.radius_m,
-                 (lambda i: f"vehicles.positions_ne_m[{i}]") if c.starts_ne else (lambda i: "vehicles.spacing_m"),
-                 lambda k: f"obstacles[{k}]")
+    start_field = (lambda i: f"vehicles.positions_ne_m[{i}]") if c.starts_ne else (lambda i: "vehicles.spacing_m")
+    check_starts(ned_to_thesis(c.start_positions()), c.obstacles, v.radius_m, start_field, lambda k: f"obstacles[{k}]")
+    check_homes(c.origin, c.start_positions(), start_field)
 
 
 def _positive(bad: Any, name: str, value: float) -> None:

@@ -133,3 +133,17 @@ def test_the_speedup_flag_is_refused_by_argparse_before_anything_starts(capsys):
         assert exit_.value.code == 2
         err = capsys.readouterr().err
         assert "argument --speedup" in err and ("must be > 0" in err or "not a number" in err), err
+
+
+def test_every_vehicles_home_must_be_on_the_map(tmp_path):
+    """Origin at 89 deg, the edge the geodesy accepts: the homes north of it are beyond, and the
+    agent of such a vehicle would fail on its HOME_POSITION."""
+    path = _mission(tmp_path, "lat_deg = -35.363261", "lat_deg = 89.0")
+    with pytest.raises(MissionError) as err:
+        load_mission(path)
+    assert err.value.field == "vehicles.start[0]" and "home (lat 89.0000" in err.value.rule
+    doc = world_document(load_mission(MISSIONS / "ft-async-crash.toml"))
+    doc["origin"]["lat_deg"] = 89.0
+    with pytest.raises(ParameterError) as sim_err:
+        world_from_mapping(doc)
+    assert sim_err.value.parameter == "vehicles.positions_ne_m[0]" and "[-89, 89]" in sim_err.value.rule

@@ -26,11 +26,13 @@ from flock_mav.config_file import FileFieldError, TableReader, read_toml
 from flock_mav.errors import ParameterError
 from flock_mav.lcm.layouts import make_layout
 from flock_mav.obstacles import ConvexPolygon, Disc, Obstacle
+from flock_mav.protocol.frames import thesis_to_ned
 from flock_mav.protocol.geodesy import GeoPoint
 from flock_mav.protocol.identity import UNIQUE_SYSIDS
 from sim_vehicle.config import (
     VehicleSpec,
     check_altitude,
+    check_homes,
     check_k,
     check_rate,
     check_sensing,
@@ -315,10 +317,10 @@ def check_mission(m: Mission) -> None:
         check_altitude("vehicles.altitude_m", m.vehicles.altitude_m)
     with _as_mission_error(file, "vehicles."):
         starts = m.vehicles.positions()  # a random layout that cannot be placed: ParameterError("layout")
+    start_field = (lambda i: f"vehicles.start[{i}]") if m.vehicles.start else (lambda i: "vehicles.spacing_m")
     with _as_mission_error(file):
-        check_starts(starts, m.obstacles, VehicleSpec().radius_m,
-                     (lambda i: f"vehicles.start[{i}]") if m.vehicles.start else (lambda i: "vehicles.spacing_m"),
-                     lambda k: f"obstacles[{k}]")
+        check_starts(starts, m.obstacles, VehicleSpec().radius_m, start_field, lambda k: f"obstacles[{k}]")
+        check_homes(GeoPoint(m.origin.lat_deg, m.origin.lon_deg, m.origin.alt_m), thesis_to_ned(starts), start_field)
 
 
 _OVERRIDES = {"speedup": ("schedule", "speedup", "--speedup"), "lockstep": ("schedule", "lockstep", "--lockstep"),
