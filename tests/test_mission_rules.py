@@ -8,9 +8,11 @@ import sys
 from pathlib import Path
 
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from flock_mav.errors import ParameterError
-from flock_mav.mission import MissionError, load_mission
+from flock_mav.mission import MissionError, load_mission, parse_mission
 from flock_mav.mission.spec import speedup_arg, with_overrides
 from flock_mav.mission.world import world_document
 from sim_vehicle.config import world_from_mapping
@@ -147,3 +149,33 @@ def test_every_vehicles_home_must_be_on_the_map(tmp_path):
     with pytest.raises(ParameterError) as sim_err:
         world_from_mapping(doc)
     assert sim_err.value.parameter == "vehicles.positions_ne_m[0]" and "[-89, 89]" in sim_err.value.rule
+
+
+# mission field -> a strategy of values every rule accepts
+_VALID = {
+    ("vehicles", "altitude_m"): st.floats(1, 100), ("schedule", "rate_hz"): st.floats(0.01, 100),
+    ("schedule", "jitter"): st.floats(0, 0.999), ("schedule", "rate_spread"): st.floats(0, 0.999),
+    ("schedule", "arrive_share"): st.floats(0, 0.999), ("sensing", "noise_m"): st.floats(0, 0.05),
+    ("sensing", "range_m"): st.floats(0.01, 100), ("origin", "lat_deg"): st.floats(-88.99, 88.99),
+    ("origin", "lon_deg"): st.floats(-180, 180), ("origin", "alt_m"): st.floats(-500, 10000),
+}
+_ANY = st.one_of(st.floats(-1e12, 1e12), st.sampled_from([0.0, 1.0, 0.999999, 100.0, 100.000001, 1e9, 90.0, -1e-9]))
+
+
+@settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(valid=st.fixed_dictionaries(_VALID), broken=st.sampled_from([None, *_VALID]), value=_ANY,
+       spacing=st.floats(0.01, 30), layout=st.sampled_from(["polygon", "line", "grid", "random"]),
+       count=st.integers(1, 12), disc=st.tuples(st.floats(-40, 40), st.floats(-40, 40), st.floats(0.01, 10)))
+def test_whatever_check_accepts_the_simulator_accepts(valid, broken, value, spacing, layout, count, disc):
+    """Valid values everywhere but (maybe) one field set to anything: if the mission validates, the
+    simulator accepts its world."""
+    raw = {"name": "p", "duration_s": 10.0, "algorithm": {"name": "move-right"},
+           "vehicles": {"count": count, "layout": layout, "spacing_m": spacing},
+           "obstacles": [{"type": "disc", "center": [disc[0], disc[1]], "radius_m": disc[2]}]}
+    for (table, key), v in valid.items():
+        raw.setdefault(table, {})[key] = value if (table, key) == broken else v
+    try:
+        m = parse_mission(raw, "p.toml")
+    except MissionError:
+        return
+    world_from_mapping(world_document(m))
