@@ -219,9 +219,9 @@ class SimConfig:
         return np.column_stack(((idx // cols) * s, (idx % cols) * s))
 
 
-def _check(c: SimConfig, where: str = "") -> None:
+def _check(c: SimConfig) -> None:
     def bad(name: str, rule: str, value: object) -> ParameterError:
-        return ParameterError(f"{where}{name}", rule, value)
+        return ParameterError(name, rule, value)
 
     if not (isinstance(c.count, int) and 1 <= c.count <= 2000):
         raise bad("count", "must be an integer in [1, 2000]", c.count)
