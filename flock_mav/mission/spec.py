@@ -251,7 +251,7 @@ def parse_mission(raw: dict[str, Any], file: str = "<mission>") -> Mission:
     mission = Mission(name=name, source=file, duration_s=duration_s, origin=origin, vehicles=vehicles,
                       algorithm=alg_name, params=None, schedule=schedule, leader=leader, sensing=sensing,
                       obstacles=obstacles, faults=faults, criteria=criteria, description=description, raw=raw)
-    check_mission(mission)
+    validate_mission(mission)
     return dataclasses.replace(mission, params=_params(mission, alg, p))
 
 
@@ -294,7 +294,7 @@ def _as_mission_error(file: str, prefix: str = "") -> Iterator[None]:
         raise MissionError(file, f"{prefix}{exc.parameter}", f"{exc.rule}{shown}") from None
 
 
-def check_mission(m: Mission) -> None:
+def validate_mission(m: Mission) -> None:
     """The rules between fields and the simulator's own rules (sim_vehicle.config), on a whole mission:
     MissionError naming the mission's field. parse_mission and with_overrides both end here."""
     file = m.source
@@ -337,7 +337,7 @@ def with_overrides(m: Mission, **changes: Any) -> Mission:
     schedule = dataclasses.replace(m.schedule, **{k: v for k, v in given.items() if _OVERRIDES[k][0] == "schedule"})
     out = dataclasses.replace(m, schedule=schedule, **{k: v for k, v in given.items() if _OVERRIDES[k][0] is None})
     try:
-        check_mission(out)
+        validate_mission(out)
     except MissionError as exc:
         for key in given:
             table, name, flag = _OVERRIDES[key]
