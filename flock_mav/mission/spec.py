@@ -304,7 +304,7 @@ def validate_mission(m: Mission) -> None:
         if f.at_s > m.duration_s:
             raise MissionError(file, f"faults[{i}].at_s", f"is after the mission ends (duration_s = {m.duration_s:g})")
     with _as_mission_error(file, "origin."):
-        GeoPoint(m.origin.lat_deg, m.origin.lon_deg, m.origin.alt_m)
+        origin = GeoPoint(m.origin.lat_deg, m.origin.lon_deg, m.origin.alt_m)
     s = m.schedule
     with _as_mission_error(file):
         check_k("schedule.k", s.k)
@@ -320,7 +320,7 @@ def validate_mission(m: Mission) -> None:
     start_field = (lambda i: f"vehicles.start[{i}]") if m.vehicles.start else (lambda i: "vehicles.spacing_m")
     with _as_mission_error(file):
         check_starts(starts, m.obstacles, VehicleSpec().radius_m, start_field, lambda k: f"obstacles[{k}]")
-        check_homes(GeoPoint(m.origin.lat_deg, m.origin.lon_deg, m.origin.alt_m), thesis_to_ned(starts), start_field)
+        check_homes(origin, thesis_to_ned(starts), start_field)
 
 
 _OVERRIDES = {"speedup": ("schedule", "speedup", "--speedup"), "lockstep": ("schedule", "lockstep", "--lockstep"),
