@@ -26,7 +26,8 @@ class PortInUseError(FlockMavError):
 
 
 class Tap:
-    """Records frames of a link into a tlog, stamped with the sim clock as Unix time."""
+    """Records frames of a link into a tlog as they pass (one write per datagram: on disk at once),
+    stamped with the sim clock as Unix time."""
 
     def __init__(self, writer: TlogWriter, unix_us: Callable[[], int]) -> None:
         self.writer = writer
@@ -34,17 +35,19 @@ class Tap:
 
     def add(self, frame: bytes) -> None:
         """Record one frame."""
-        self.writer.add(self.unix_us(), frame)
+        self.writer.write(self.unix_us(), (frame,))
 
     def add_datagram(self, datagram: bytes) -> None:
-        """Record every plausible frame of an inbound datagram."""
+        """Record every plausible frame of a datagram."""
+        frames = []
         start = 0
         while True:
             s, total = codec.next_candidate(datagram, start)
             if s < 0:
-                return
-            self.writer.add(self.unix_us(), datagram[s : s + total])
+                break
+            frames.append(datagram[s : s + total])
             start = s + total
+        self.writer.write(self.unix_us(), frames)
 
 
 class Link(Protocol):

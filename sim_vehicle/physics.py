@@ -92,6 +92,7 @@ class PymunkBackend:
             VEHICLE_TYPE, VEHICLE_TYPE, pre_solve=self._pre_vv, post_solve=self._post, separate=self._separate
         )
         self._space.on_collision(VEHICLE_TYPE, OBSTACLE_TYPE, post_solve=self._post, separate=self._separate)
+        # one Buffer for the run, reading self._forces in place: pymunk never frees a Buffer's C arrays
         self._buf_in = pymunk.batch.Buffer()
         self._buf_out = pymunk.batch.Buffer()
         self._fields_out = pymunk.batch.BodyFields.POSITION | pymunk.batch.BodyFields.VELOCITY
@@ -111,6 +112,7 @@ class PymunkBackend:
         self._slots = np.flatnonzero(order != NO_INDEX)  # batch record of each listed vehicle
         self._slot_vehicle = order[self._slots]  # ... and which vehicle it is
         self._forces = np.zeros(2 * self._records)
+        self._buf_in.set_float_buf(self._forces)
 
     def _key(self, arbiter: pymunk.Arbiter) -> tuple[int, int, int]:
         a, b = arbiter.shapes
@@ -148,8 +150,6 @@ class PymunkBackend:
     def step(self, forces_ne: np.ndarray, dt_s: float, substeps: int) -> list[Contact]:
         per_record = self._forces.reshape(-1, 2)
         per_record[self._slots] = np.asarray(forces_ne, dtype=np.float64)[self._slot_vehicle]
-        self._buf_in = pymunk.batch.Buffer()
-        self._buf_in.set_float_buf(self._forces)
         self._new = []
         for k in range(substeps):
             self._substep = k

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import os
 import struct
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -23,7 +23,11 @@ def record(t_unix_us: int, frame: bytes) -> bytes:
 
 
 class TlogWriter:
-    """Appends records with one write() per batch, so a killed process leaves whole records."""
+    """Appends records with one write() per batch, so a killed process leaves whole records.
+
+    `write` puts records on disk at once; `add` queues them until `flush` (a caller that batches
+    must flush at a bounded interval, or the queue grows and a killed process loses it).
+    """
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
@@ -46,15 +50,26 @@ class TlogWriter:
             self._pending.append(f)
             self.records += 1
 
+    def write(self, t_unix_us: int, frames: Sequence[bytes]) -> None:
+        """Write records of `frames`, all stamped t_unix_us, to the file now (one write())."""
+        if not frames or self._fd < 0:
+            return
+        stamp = _STAMP.pack(t_unix_us)
+        self.records += len(frames)
+        self._write(stamp + stamp.join(frames))
+
     def flush(self) -> None:
         """Write every queued record to the file (to the OS: it survives the process being killed)."""
         if self._pending and self._fd >= 0:
             data = b"".join(self._pending)
             self._pending.clear()
-            view = memoryview(data)
-            while view:
-                n = os.write(self._fd, view)
-                view = view[n:]
+            self._write(data)
+
+    def _write(self, data: bytes) -> None:
+        view = memoryview(data)
+        while view:
+            n = os.write(self._fd, view)
+            view = view[n:]
 
     def close(self) -> None:
         """Flush and close; further writes are dropped."""
