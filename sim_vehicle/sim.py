@@ -21,6 +21,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from flock_mav.errors import ParameterError
 from flock_mav.protocol import codec
 from flock_mav.protocol.dialect import mavlink, parser
@@ -41,6 +43,11 @@ MAX_DATAGRAMS_PER_WAKE = 256
 MAX_LAG_S = 0.5
 """Falling further behind real time than this (wall seconds) drops the debt instead of racing."""
 LOCKSTEP_POLL_S = 0.05
+MAX_SIM_TIME_S = 1e9
+"""Sim times a control request may name (`at_s`, `until_s`): about 30 years either way."""
+MAX_AGENT_FAULT_S = 2**32 / 1000
+"""FLOCK_AGENT_FAULT carries its times in uint32 milliseconds."""
+FLOAT32_MAX = float(np.finfo(np.float32).max)
 _AGENT_FAULT = codec.spec("FLOCK_AGENT_FAULT")
 _AGENT_FAULT_KINDS = {"memory_corruption": mavlink.FLOCK_AGENT_FAULT_MEMORY_CORRUPTION}
 
@@ -221,12 +228,17 @@ class Simulation:
 
     def poll_io(self, timeout_s: float) -> None:
         """Wait up to timeout_s for input and handle all that is ready."""
-        for key, _ in self.sel.select(max(0.0, timeout_s)):
+        control = self.control
+        if control is not None and control.busy():
+            timeout_s = 0.0
+        for key, events in self.sel.select(max(0.0, timeout_s)):
             kind, where = key.data
             if kind == "udp":
                 self._udp(key.fileobj, *where)  # type: ignore[arg-type]
-            elif self.control is not None:
-                self.control.on_ready(kind, where if kind == "control" else key.fileobj)  # type: ignore[arg-type]
+            elif control is not None:
+                control.on_ready(kind, where if kind == "control" else key.fileobj, events)  # type: ignore[arg-type]
+        if control is not None:
+            control.service()
 
     def _udp(self, sock: socket.socket, i: int, link: int) -> None:
         ep = self._endpoints[i][link]
@@ -315,8 +327,8 @@ class Simulation:
         if at_s is None:
             op()
             return {"ok": True, "t_s": self.core.now_us / 1e6}
-        t = _number(at_s, "at_s")
-        at_us = round(t * 1e6)
+        at_us = _sim_time_us(at_s, "at_s")
+        t = at_us / 1e6
         if at_us <= self.core.now_us:
             op()
             return {"ok": True, "t_s": self.core.now_us / 1e6, "late": at_us < self.core.now_us}
@@ -378,6 +390,7 @@ class Simulation:
             "bad_frames": core.bad_frames,
             "lag_resets": self.lag_resets,
             "messages_in": core.messages_in,
+            "control_clients_dropped": self.control.dropped if self.control is not None else 0,
             "vehicles": vehicles,
         }
 
@@ -418,8 +431,13 @@ class Simulation:
         variant = int(_number(req.get("variant", 0), "variant"))
         start, end = _number(req.get("start_s", 0.0), "start_s"), _number(req.get("end_s", 0.0), "end_s")
         seed, value = int(_number(req.get("seed", 0), "seed")), _number(req.get("value", 0.0), "value")
-        if not (0 <= start <= end and 0 <= variant <= 255 and 0 <= seed < 2**32):
-            raise ParameterError("agent_fault", "needs 0 <= start_s <= end_s, variant in [0, 255], seed in [0, 2^32)")
+        if not (0 <= start <= end < MAX_AGENT_FAULT_S and 0 <= variant <= 255 and 0 <= seed < 2**32):
+            raise ParameterError(
+                "agent_fault",
+                f"needs 0 <= start_s <= end_s < {MAX_AGENT_FAULT_S:g}, variant in [0, 255], seed in [0, 2^32)",
+            )
+        if abs(value) > FLOAT32_MAX:
+            raise ParameterError("value", "must fit a 32-bit float", value)
         return self._at(
             req.get("at_s"),
             f"agent fault {i}",
@@ -436,7 +454,7 @@ class Simulation:
         return {"ok": True, "t_s": self.core.now_us / 1e6}
 
     def _op_wait(self, req: dict[str, Any]) -> dict[str, Any] | Deferred:
-        until_us = round(_number(req.get("until_s"), "until_s") * 1e6)
+        until_us = _sim_time_us(req.get("until_s"), "until_s")
         if until_us <= self.core.now_us:
             return {"ok": True, "t_s": self.core.now_us / 1e6}
         return Deferred(until_us, {"ok": True})
@@ -477,9 +495,23 @@ class Simulation:
 
 
 def _number(value: Any, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+    if isinstance(value, bool) or not isinstance(value, int | float):
         raise ParameterError(name, "must be a finite number", value)
-    return float(value)
+    try:
+        number = float(value)
+    except OverflowError:
+        number = math.inf
+    if not math.isfinite(number):
+        raise ParameterError(name, "must be a finite number", value if isinstance(value, float) else None)
+    return number
+
+
+def _sim_time_us(value: Any, name: str) -> int:
+    """A sim time in seconds from a request, as microseconds (within +-MAX_SIM_TIME_S)."""
+    t = _number(value, name)
+    if abs(t) > MAX_SIM_TIME_S:
+        raise ParameterError(name, f"must be a time within [-{MAX_SIM_TIME_S:g}, {MAX_SIM_TIME_S:g}] s", t)
+    return round(t * 1e6)
 
 
 _OPS: dict[str, Callable[[Simulation, dict[str, Any]], dict[str, Any] | Deferred]] = {
