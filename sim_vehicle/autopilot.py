@@ -43,6 +43,7 @@ from sim_vehicle.state import GUIDED, FleetState, Phase
 from sim_vehicle.state import LANDING as P_LANDING
 from sim_vehicle.state import TAKEOFF as P_TAKEOFF
 from sim_vehicle.telemetry import (
+    MAX_INTERVAL_US,
     ON_REQUEST,
     STREAM_OF_ID,
     STREAMS,
@@ -86,6 +87,8 @@ class Handled:
 
     replies: list[Reply] = field(default_factory=list)
     setpoint: SetpointAnswer | None = None
+    error: Exception | None = None
+    """An exception a handler raised after its replies were settled (to be logged by the caller)."""
 
 
 def reply(name: str, everywhere: bool = False, **fields: Any) -> Reply:
@@ -353,7 +356,11 @@ class Autopilot:
         if fn is None:
             result, why = UNSUPPORTED, ""
         else:
-            result, why = fn(self, i, c, link, out)
+            try:
+                result, why = fn(self, i, c, link, out)
+            except Exception as exc:  # a handler's bug still gets its one COMMAND_ACK; the shell logs it
+                result, why = FAILED, ""
+                out.error = exc
         ack = reply(
             "COMMAND_ACK",
             command=c.command,
@@ -472,8 +479,10 @@ class Autopilot:
         msg_id, interval = c.p[0], c.p[1]
         if not (math.isfinite(msg_id) and math.isfinite(interval)) or int(msg_id) not in STREAM_OF_ID:
             return DENIED, ""
-        interval_us = -1 if interval < 0 else int(interval)
-        self.rates.set(link, STREAM_OF_ID[int(msg_id)], i, interval_us, self.now_us)
+        interval_us = int(interval)  # whole microseconds, as ArduPilot's int32 cast
+        if interval_us < -1:
+            return DENIED, ""  # only -1 (off) and 0 (default) mean something below 1
+        self.rates.set(link, STREAM_OF_ID[int(msg_id)], i, min(interval_us, MAX_INTERVAL_US), self.now_us)
         return ACCEPTED, ""
 
     def _cmd_get_message_interval(self, i: int, c: _Cmd, link: int, out: Handled) -> tuple[int, str]:

@@ -141,6 +141,8 @@ class SimCore:
                     port.send(REPLY, r.spec, r.payload)
             else:
                 self.ports[i][link].send(REPLY, r.spec, r.payload)
+        if handled.error is not None:
+            raise handled.error  # its replies are out; the shell logs and counts it
         if link == LINK_COMPANION and handled.setpoint is not None:
             sp = handled.setpoint
             target = None

@@ -98,6 +98,10 @@ _LANDED_STATE = {
 _LANDED_LUT = np.array([_LANDED_STATE[Phase(p)] for p in range(len(Phase))], dtype=np.int64)
 
 
+MAX_INTERVAL_US = 60_000_000
+"""Longest stream interval: a longer one asked for is clamped to it (ArduPilot clamps at 60 s)."""
+
+
 def interval_us(hz: float) -> int:
     """A stream interval in microseconds for a rate in Hz (-1: off)."""
     return -1 if hz <= 0 else max(1, round(1e6 / hz))
@@ -116,11 +120,14 @@ class StreamRates:
         self._none = np.zeros(0, dtype=np.int64)
 
     def set(self, link: int, stream: int, vehicle: int, interval: int, now_us: int) -> None:
-        """Set one interval: -1 off, 0 the default, else microseconds (at least one frame)."""
+        """Set one interval: -1 (any negative) off, 0 the default, else microseconds, clamped to
+        [one frame, MAX_INTERVAL_US]."""
         if interval == 0:
             interval = int(self.default_us[stream])
         elif interval > 0:
-            interval = max(interval, self._frame_us)
+            interval = min(max(interval, self._frame_us), MAX_INTERVAL_US)
+        else:
+            interval = -1
         self.interval_us[link, stream, vehicle] = interval
         self.next_due_us[link, stream, vehicle] = now_us
         self.min_due_us[link, stream] = min(int(self.min_due_us[link, stream]), now_us)
