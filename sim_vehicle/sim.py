@@ -48,6 +48,8 @@ MAX_SIM_TIME_S = 1e9
 MAX_AGENT_FAULT_S = 2**32 / 1000
 """FLOCK_AGENT_FAULT carries its times in uint32 milliseconds."""
 FLOAT32_MAX = float(np.finfo(np.float32).max)
+STOP_SIGNALS = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, name))
+"""Each ends the run the same way: the loop stops after its frame, logs are closed, the summary printed."""
 _AGENT_FAULT = codec.spec("FLOCK_AGENT_FAULT")
 _AGENT_FAULT_KINDS = {"memory_corruption": mavlink.FLOCK_AGENT_FAULT_MEMORY_CORRUPTION}
 
@@ -146,12 +148,20 @@ class Simulation:
 
     # ---- the loop -----------------------------------------------------------------------------
     def request_stop(self, *_: object) -> None:
-        """Ask the loop to end after the current frame (signal handlers call this)."""
+        """Ask the loop to end after the current frame (signal handlers call this: it only sets a flag)."""
         self._stop = True
 
     def run(self, on_ready: Callable[[dict[str, Any]], None] | None = None) -> None:
-        """Run until stopped (duration, `stop` request, SIGINT or SIGTERM)."""
-        old = {s: signal.signal(s, self.request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
+        """Run until stopped (duration, `stop` request, SIGINT, SIGTERM or SIGHUP).
+
+        A signal sets the stop flag and, through the wakeup socket, ends the wait the loop is in.
+        """
+        wake_r, wake_w = socket.socketpair()
+        wake_r.setblocking(False)
+        wake_w.setblocking(False)
+        self.sel.register(wake_r, selectors.EVENT_READ, ("wake", None))
+        old_wakeup = signal.set_wakeup_fd(wake_w.fileno(), warn_on_full_buffer=False)
+        old = {s: signal.signal(s, self.request_stop) for s in STOP_SIGNALS}
         try:
             if on_ready is not None:
                 on_ready(self.ports_info())
@@ -180,6 +190,10 @@ class Simulation:
         finally:
             for s, h in old.items():
                 signal.signal(s, h)
+            signal.set_wakeup_fd(old_wakeup)
+            self.sel.unregister(wake_r)
+            wake_r.close()
+            wake_w.close()
 
     def _rebase(self) -> None:
         self._wall0 = time.monotonic()
@@ -235,6 +249,8 @@ class Simulation:
             kind, where = key.data
             if kind == "udp":
                 self._udp(key.fileobj, *where)  # type: ignore[arg-type]
+            elif kind == "wake":
+                _drain(key.fileobj)  # type: ignore[arg-type]
             elif control is not None:
                 control.on_ready(kind, where if kind == "control" else key.fileobj, events)  # type: ignore[arg-type]
         if control is not None:
@@ -492,6 +508,16 @@ class Simulation:
             for ep in pair:
                 ep.close()
         self.sel.close()
+
+
+def _drain(sock: socket.socket) -> None:
+    """Read everything waiting on a non-blocking socket (the signal wakeup bytes)."""
+    while True:
+        try:
+            if not sock.recv(4096):
+                return
+        except (BlockingIOError, InterruptedError):
+            return
 
 
 def _number(value: Any, name: str) -> float:

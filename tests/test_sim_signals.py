@@ -1,0 +1,28 @@
+"""A stop signal ends the simulator at once and cleanly, in whatever wait its loop is."""
+
+from __future__ import annotations
+
+import signal
+import time
+
+import pytest
+
+from sim_vehicle.testing import SimProcess
+
+SLOW_SPEEDUP = "0.001"
+"""One 20 ms frame per 20 s of wall time: the loop waits about 20 s in one select."""
+STOP_BOUND_S = 5.0
+"""Generous against the 2 s the issue allows a whole run to stop in; measured about 0.05 s."""
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT, signal.SIGHUP], ids=lambda s: s.name)
+def test_a_stop_signal_ends_a_waiting_simulator_at_once_with_its_summary(signum):
+    with SimProcess(["--count", "1", "--speedup", SLOW_SPEEDUP]) as sim:
+        time.sleep(0.5)  # into its first long wait
+        t0 = time.monotonic()
+        sim.proc.send_signal(signum)  # type: ignore[union-attr]
+        sim.proc.wait(30)  # type: ignore[union-attr]
+        took = time.monotonic() - t0
+        assert sim.proc.returncode == 0, sim.stderr()  # type: ignore[union-attr]
+        assert "sim-vehicle: stopped at t=" in sim.stdout()
+        assert took < STOP_BOUND_S, f"stopping took {took:.1f} s"
