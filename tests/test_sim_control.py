@@ -10,7 +10,7 @@ import time
 
 import pytest
 
-from sim_vehicle.control_interface import MAX_LINE
+from sim_vehicle.control_interface import MAX_LINE, MAX_REQUESTS_PER_WAKE
 from sim_vehicle.testing import SimProcess
 
 PYTHON_EXCEPTIONS = [n for n in dir(builtins) if n.endswith(("Error", "Exception")) and n != "Exception"]
@@ -119,3 +119,13 @@ def test_a_client_that_never_reads_is_dropped_and_stalls_nothing(sim):
     assert clock == sorted(clock) and clock[-1] > clock[0], "the clock stopped while the slow client was served"
     assert end["lag_resets"] == start["lag_resets"], "the loop fell behind real time while the slow client was served"
     assert sim.alive()
+
+
+def test_many_requests_in_one_write_are_answered_once_each_in_order(sim):
+    port = int(sim.info["control_port"])
+    n = 10 * MAX_REQUESTS_PER_WAKE
+    with socket.create_connection(("127.0.0.1", port), timeout=20) as c:
+        c.sendall(b"".join(json.dumps({"op": "status", "id": k}).encode() + b"\n" for k in range(n)))
+        f = c.makefile("rb")
+        ids = [json.loads(f.readline())["id"] for _ in range(n)]
+    assert ids == list(range(n))
