@@ -1,10 +1,11 @@
 """Child processes of a mission (the simulator, one agent per vehicle): start, watch, stop them all.
 
 Every child gets its own process group, so stopping it also stops anything it started; `stop_all`
-sends SIGTERM, waits, then SIGKILLs what is left, so a run never leaves a process behind. Every child
-is on the supervisor's lifeline too (`flock_mav.lifeline`): should this process die without stopping
-them (SIGKILL, a crash), they stop themselves within seconds. A child
-that dies on its own is reported once (time, exit code), and the mission goes on.
+sends SIGTERM (and SIGCONT, so a stopped child acts on it), waits, then SIGKILLs what is left, so a run
+never leaves a process behind, however hung a child is. Every child is on the supervisor's lifeline too
+(`flock_mav.lifeline`): should this process die without stopping them (SIGKILL, a crash), they stop
+themselves within seconds. A child that dies on its own is reported once (time, exit code), and the
+mission goes on.
 """
 
 from __future__ import annotations
@@ -73,7 +74,7 @@ class Supervisor:
         """SIGTERM the child's process group, then SIGKILL after `timeout_s`; returns its exit code."""
         child.expected_stop = True
         if child.popen.poll() is None:
-            _signal_group(child.popen, signal.SIGTERM)
+            _terminate_group(child.popen)
             try:
                 child.popen.wait(timeout_s)
             except subprocess.TimeoutExpired:
@@ -91,20 +92,25 @@ class Supervisor:
         """SIGKILL the child as a fault would, without marking the exit as expected."""
         _signal_group(child.popen, signal.SIGKILL)
 
-    def stop_all(self, timeout_s: float = 5.0) -> None:
-        """Stop every child: agents first (they were started last), the simulator last."""
+    def terminate_all(self) -> None:
+        """SIGTERM every child (agents first: they were started last) without waiting."""
         for c in reversed(self.children):
             c.expected_stop = True
             if c.popen.poll() is None:
-                _signal_group(c.popen, signal.SIGTERM)
+                _terminate_group(c.popen)
+
+    def stop_all(self, timeout_s: float = 5.0) -> None:
+        """Stop every child: SIGTERM to all, `timeout_s` for them to end, then SIGKILL to what is left."""
+        self.terminate_all()
         deadline = time.monotonic() + timeout_s
         for c in reversed(self.children):
-            left = max(0.1, deadline - time.monotonic())
-            try:
-                c.popen.wait(left)
-            except subprocess.TimeoutExpired:
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                c.popen.wait(max(0.0, deadline - time.monotonic()))
+        for c in reversed(self.children):  # what is left after the grace period, all at once
+            if c.popen.poll() is None:
                 _signal_group(c.popen, signal.SIGKILL)
-                c.popen.wait(5.0)
+        for c in reversed(self.children):
+            c.popen.wait(5.0)
             if c.returncode is None:
                 c.returncode = c.popen.returncode
                 c.ended_s = self._clock()  # type: ignore[operator]
@@ -120,3 +126,9 @@ class Supervisor:
 def _signal_group(popen: subprocess.Popen[bytes], sig: int) -> None:
     with contextlib.suppress(ProcessLookupError, PermissionError):
         os.killpg(popen.pid, sig)
+
+
+def _terminate_group(popen: subprocess.Popen[bytes]) -> None:
+    """SIGTERM the group, then SIGCONT: a stopped (SIGSTOP, SIGTSTP) process would hold SIGTERM pending."""
+    _signal_group(popen, signal.SIGTERM)
+    _signal_group(popen, signal.SIGCONT)
