@@ -12,8 +12,7 @@ import sys
 from pathlib import Path
 
 from flock_mav.errors import FlockMavError
-from flock_mav.mission.run_cmd import finish, print_summary
-from flock_mav.mission.runner import run_mission
+from flock_mav.mission.run_cmd import fly_and_finish, print_summary
 
 DEMO_MISSION = "ft-async-crash.toml"
 
@@ -28,15 +27,15 @@ def mission_path(name: str = DEMO_MISSION) -> Path:
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Options of `flock-mav demo`."""
-    p.add_argument("--out", default="runs/demo", help="run folder (default runs/demo)")
+    p.add_argument("--out", default="runs/demo", help="run folder (default runs/demo; the previous demo run in it is "
+                                                      "replaced)")
 
 
 def run(args: argparse.Namespace) -> int:
     """Fly the demo mission, review it, print the summary; exit 0 when its criteria hold."""
     path = mission_path()
     print(f"flock-mav demo: mission {path.name} in SITL (simulator, 7 agent processes, MAVSDK)\n", flush=True)
-    mission, state = run_mission(path, args.out, progress=lambda s: print(s, flush=True))
-    doc = finish(mission, state)
+    doc, state = fly_and_finish(path, args.out, progress=lambda s: print(s, flush=True), overwrite=True)
     print()
     print_summary(doc)
     print(f"\nrun folder: {state.out_dir}  (flock-mav review {state.out_dir} --html report.html)", file=sys.stderr)

@@ -30,6 +30,10 @@ def _log_mavsdk_to(path: Path) -> None:
     mavsdk_logging.log_subscribe(handler)
 
 
+LANDED_ALT_M = 1.0
+"""Highest altitude above home at which a disarm is a touchdown; a vehicle disarmed higher up fell."""
+
+
 class GroundStationError(FlockMavError):
     """A vehicle did not do what the ground station asked in time."""
 
@@ -47,6 +51,8 @@ class VehicleLink:
     relative_alt_m: float = math.nan
     armed: bool = False
     in_air: bool = False
+    disarmed_alt_m: float | None = None
+    """Altitude above home when it was last seen to disarm (None: not since it was last asked to land)."""
     tasks: list[asyncio.Task[None]] = field(default_factory=list)
 
 
@@ -96,6 +102,8 @@ class GroundStation:
 
         async def armed() -> None:
             async for a in v.telemetry.subscribe_armed():
+                if v.armed and not a:
+                    v.disarmed_alt_m = v.relative_alt_m
                 v.armed = bool(a)
 
         async def in_air() -> None:
@@ -135,10 +143,14 @@ class GroundStation:
             await asyncio.sleep(0.1)
 
     async def land(self, indexes: list[int], timeout_s: float = 60.0) -> list[int]:
-        """Land the given vehicles; returns those that reported landed and disarmed in time."""
+        """Land the given vehicles; returns those this landing brought down: flying when asked, then on
+        the ground and disarmed there in time (not one that was down already, or fell disarmed)."""
         chosen = [self.vehicles[i] for i in indexes]
 
         async def one(v: VehicleLink) -> bool:
+            if not (v.armed and v.in_air):
+                return False
+            v.disarmed_alt_m = None
             try:
                 await asyncio.wait_for(v.action.land(), 5.0)
             except Exception:  # a vehicle that no longer answers is not landed by us
@@ -149,7 +161,7 @@ class GroundStation:
                 if loop.time() > deadline:
                     return False
                 await asyncio.sleep(0.2)
-            return True
+            return v.disarmed_alt_m is not None and v.disarmed_alt_m <= LANDED_ALT_M
 
         results = await asyncio.gather(*(one(v) for v in chosen))
         return [v.index for v, ok in zip(chosen, results, strict=True) if ok]

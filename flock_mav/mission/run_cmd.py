@@ -6,14 +6,20 @@ import argparse
 import dataclasses
 import json
 import math
+import os
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, TextIO
 
 import numpy as np
 
-from flock_mav.mission.runner import RunState, run_mission
+from flock_mav.mission.interrupts import SignalLog
+from flock_mav.mission.runner import METRICS_FILE, SUMMARY_FILE, RunState, run_mission
 from flock_mav.mission.spec import Mission
+
+NOT_FLOWN = "nothing flew"
+"""The value of every criterion of a run that ended before the handover."""
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -21,6 +27,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("mission", metavar="MISSION", help="mission TOML file (validated before anything starts)")
     p.add_argument("--out", metavar="DIR", help="run folder (default runs/NAME-TIMESTAMP)")
     p.add_argument("--speedup", type=float, help="override the mission's sim-time speed-up")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the previous run in --out (its files are removed first); without it a used "
+                        "run folder is refused")
 
 
 def review_run(out_dir: Path, m: Mission) -> Any:
@@ -42,6 +51,8 @@ def evaluate(m: Mission, state: RunState, reviewed: Any | None) -> dict[str, dic
     checks: dict[str, dict[str, Any]] = {}
     checks["completed"] = {"ok": state.error is None and state.interrupted is None,
                            "value": state.error or state.interrupted or "ok"}
+    if state.handover_t_s is None:  # no evidence is no pass: nothing flew, so nothing held
+        return checks | {name: {"ok": False, "value": NOT_FLOWN} for name in _criteria_names(m)}
     killed = {f.vehicle for f in m.faults if f.kind == "agent_kill"}
     dead = [e["process"] for e in state.process_exits if e["process"].removeprefix("agent").isdigit()
             and int(e["process"].removeprefix("agent")) not in killed]
@@ -93,6 +104,16 @@ def evaluate(m: Mission, state: RunState, reviewed: Any | None) -> dict[str, dic
         at = None if exact is None else exact - t0
         checks["stabilized"] = {"ok": at is not None and at <= c.stabilized_by_s, "value": at}
     return checks
+
+
+def _criteria_names(m: Mission) -> list[str]:
+    """The criteria `evaluate` judges for this mission, besides `completed`."""
+    c = m.criteria
+    named = {"no_collisions": c.no_collisions, "no_obstacle_collisions": c.no_obstacle_collisions,
+             "min_separation": c.min_separation_m is not None, "formation": c.formation_within_m is not None,
+             "detection_within_bound": c.detection_within_bound, "no_false_suspicions": c.no_false_suspicions,
+             "rotation": c.min_rotation_turns is not None, "stabilized": c.stabilized_by_s is not None}
+    return ["agents_ran", *(name for name, asked in named.items() if asked)]
 
 
 def formation_turns(reviewed: Any | None) -> float | None:
@@ -166,10 +187,14 @@ def format_summary(doc: dict[str, Any]) -> str:
     for name, c in doc["criteria"].items():
         lines.append(f"  {'pass' if c['ok'] else 'FAIL'}  {name:<28} {_value_text(c['value'])}")
     lines.extend(f"  {'':4}  {k:<28} {_value_text(v)}" for k, v in doc["figures"].items() if v is not None)
-    for e in doc["process_exits"]:
-        lines.append(f"  note  {e['process']} exited with code {e['returncode']} at t={e['mission_t_s']} s")
+    lines.extend(f"  note  {e['process']} exited with code {e['returncode']} {_when(e)}" for e in doc["process_exits"])
     lines.append(f"  landed {doc['landed']}")
     return "\n".join(lines)
+
+
+def _when(exit_record: dict[str, Any]) -> str:
+    t = exit_record.get("mission_t_s")
+    return "before the handover" if t is None else f"at t={t} s"
 
 
 def _value_text(v: Any) -> str:
@@ -202,13 +227,21 @@ def print_summary(doc: dict[str, Any], stream: TextIO | None = None) -> None:
         if v is not None:
             table.add_row("", k, _value_text(v))
     for e in doc["process_exits"]:
-        table.add_row("[yellow]note[/]", e["process"], f"exited with code {e['returncode']} at t={e['mission_t_s']} s")
+        table.add_row("[yellow]note[/]", e["process"], f"exited with code {e['returncode']} {_when(e)}")
     table.add_row("", "landed", str(doc["landed"]))
     Console(file=stream).print(table)
 
 
-def finish(mission: Mission, state: RunState) -> dict[str, Any]:
-    """After the flight: review the run folder, write metrics.json and summary.json."""
+def write_json_atomic(path: Path, doc: Any, **dumps: Any) -> None:
+    """Write `doc` as JSON to `path` so that a reader (or a crash) never finds half a file."""
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(doc, default=str, **dumps), encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def finish(mission: Mission, state: RunState, signals: SignalLog | None = None) -> dict[str, Any]:
+    """After the flight: review the run folder, write metrics.json and summary.json (`signals`: the
+    stop signals, recorded until the summary is written)."""
     reviewed = None
     if state.handover_t_s is not None:
         try:
@@ -218,17 +251,28 @@ def finish(mission: Mission, state: RunState) -> dict[str, Any]:
     if reviewed is not None:
         from flock_mav.review.analyze import metrics_document
 
-        Path(state.out_dir, "metrics.json").write_text(json.dumps(metrics_document([reviewed]), default=str))
+        write_json_atomic(Path(state.out_dir, METRICS_FILE), metrics_document([reviewed]))
+    if signals is not None:
+        state.interrupted, state.signals = signals.first, list(signals.names)
     doc = summary_document(mission, state, reviewed)
-    Path(state.out_dir, "summary.json").write_text(json.dumps(doc, indent=2, default=str))
+    write_json_atomic(Path(state.out_dir, SUMMARY_FILE), doc, indent=2)
     return doc
+
+
+def fly_and_finish(path: str | Path, out_dir: str | Path | None, progress: Callable[[str], None] = print,
+                   speedup: float | None = None, overwrite: bool = False) -> tuple[dict[str, Any], RunState]:
+    """Fly a mission file and write its metrics.json and summary.json; every stop signal from the start
+    to the written summary is recorded, none cuts the review or the summary short."""
+    with SignalLog() as signals:
+        mission, state = run_mission(path, out_dir, progress, speedup=speedup, overwrite=overwrite,
+                                     signals=signals)
+        return finish(mission, state, signals), state
 
 
 def run(args: argparse.Namespace) -> int:
     """Fly, write summary.json, print the table; exit 0 only when every criterion holds."""
-    mission, state = run_mission(args.mission, args.out, progress=lambda s: print(s, flush=True),
-                                 speedup=args.speedup)
-    doc = finish(mission, state)
+    doc, state = fly_and_finish(args.mission, args.out, progress=lambda s: print(s, flush=True),
+                                speedup=args.speedup, overwrite=args.overwrite)
     print_summary(doc)
     print(f"run folder: {state.out_dir}", file=sys.stderr)
     return 0 if doc["ok"] else 1

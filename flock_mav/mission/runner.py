@@ -13,18 +13,18 @@ import contextlib
 import dataclasses
 import json
 import shutil
-import signal
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Coroutine
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from flock_mav.errors import FlockMavError
 from flock_mav.mission import live as live_figures
-from flock_mav.mission.control import ControlError, SimControl
+from flock_mav.mission.control import AsyncSimControl, ControlError
 from flock_mav.mission.gcs import GroundStation
+from flock_mav.mission.interrupts import SignalLog
 from flock_mav.mission.processes import Child, Supervisor
 from flock_mav.mission.spec import Fault, Mission, load_mission
 from flock_mav.mission.world import path_latlon, world_document, write_toml
@@ -34,10 +34,53 @@ STATUS_PERIOD_S = 1.0
 """Wall seconds between progress lines."""
 POLL_S = 0.05
 """Wall seconds between status polls (fault timing and process supervision)."""
+SIM_EXIT_S = 5.0
+"""After a mission's end: how long the simulator gets to close its logs after the `stop` request."""
+STOP_GRACE_S = 1.0
+"""After a signal or an error: how long the children get to end on SIGTERM before SIGKILL."""
+GCS_CLOSE_S = 1.0
+"""How long MAVSDK gets to let go of its connections."""
+
+# the run folder's files (review reads them; a folder holding any of them is a used one)
+MISSION_FILE, WORLD_FILE, TRUTH_TLOG, READY_FILE = "mission.toml", "world.toml", "world.tlog", "ready.json"
+SIM_LOG, GCS_LOG, SUMMARY_FILE, METRICS_FILE = "sim.log", "gcs.log", "summary.json", "metrics.json"
+AGENTS_DIR, LINKS_DIR = "agents", "links"
+RUN_FILES = frozenset({MISSION_FILE, WORLD_FILE, TRUTH_TLOG, READY_FILE, SIM_LOG, GCS_LOG, SUMMARY_FILE,
+                       METRICS_FILE, AGENTS_DIR, LINKS_DIR})
 
 
 class MissionAbort(FlockMavError):
     """The run could not go on (the simulator died, a vehicle never took off, ...)."""
+
+
+class Interrupted(MissionAbort):
+    """A stop signal came; the run ends (not an error of the run)."""
+
+
+class RunFolderError(FlockMavError):
+    """The --out folder cannot take a new run (refused before anything starts)."""
+
+
+def claim_run_folder(out: Path, overwrite: bool = False) -> None:
+    """Make `out` an empty folder for a new run: a new or empty one is taken as is, a used run folder
+    is emptied first only on `overwrite`, anything else is refused (RunFolderError)."""
+    if out.exists() and not out.is_dir():
+        raise RunFolderError(f"{out}: not a folder")
+    entries = sorted(out.iterdir()) if out.is_dir() else []
+    if entries:
+        used = [e.name for e in entries if e.name in RUN_FILES]
+        if not used:
+            names = ", ".join(e.name for e in entries[:5]) + (", ..." if len(entries) > 5 else "")
+            raise RunFolderError(f"{out} is not a run folder (it holds {names}); give --out a new or empty folder")
+        if not overwrite:
+            raise RunFolderError(f"{out} holds a previous run ({', '.join(used)}); give --out a new folder, "
+                                 f"or pass --overwrite to replace that run")
+        for e in entries:
+            if e.is_dir() and not e.is_symlink():
+                shutil.rmtree(e)
+            else:
+                e.unlink()
+    out.mkdir(parents=True, exist_ok=True)
 
 
 @dataclass
@@ -52,6 +95,8 @@ class RunState:
     process_exits: list[dict[str, Any]] = field(default_factory=list)
     landed: list[int] = field(default_factory=list)
     interrupted: str | None = None
+    signals: list[str] = field(default_factory=list)
+    """Every stop signal, in order, until the summary was written (the first one is `interrupted`)."""
     error: str | None = None
     wall_s: float = 0.0
 
@@ -64,7 +109,8 @@ class MissionRunner:
     """One mission, one run folder. `progress` gets one line per status poll."""
 
     def __init__(self, mission: Mission, out_dir: Path, progress: Callable[[str], None] = print,
-                 speedup: float | None = None, lockstep: bool | None = None) -> None:
+                 speedup: float | None = None, lockstep: bool | None = None,
+                 signals: SignalLog | None = None) -> None:
         self.m = mission
         self.out = out_dir
         self.progress = progress
@@ -74,40 +120,47 @@ class MissionRunner:
         self.state = RunState(out_dir)
         self.sim: Child | None = None
         self.agents: list[Child] = []
-        self.control: SimControl | None = None
+        self.control: AsyncSimControl | None = None
         self.ready: dict[str, Any] = {}
+        self.signals = signals
         self._stop = asyncio.Event()
+        self._t: float | None = None
+        """Mission time of the latest status (None before the handover)."""
 
     # -- set-up ------------------------------------------------------------------------------------
     def _prepare(self) -> Path:
         self.out.mkdir(parents=True, exist_ok=True)
-        (self.out / "agents").mkdir(exist_ok=True)
-        (self.out / "links").mkdir(exist_ok=True)
-        shutil.copyfile(self.m.source, self.out / "mission.toml")
-        world = self.out / "world.toml"
+        (self.out / AGENTS_DIR).mkdir(exist_ok=True)
+        (self.out / LINKS_DIR).mkdir(exist_ok=True)
+        shutil.copyfile(self.m.source, self.out / MISSION_FILE)
+        world = self.out / WORLD_FILE
         write_toml(world_document(self.m), world)
         return world
 
     async def _start_sim(self, world: Path) -> None:
-        ready_file = self.out / "ready.json"
+        ready_file = self.out / READY_FILE
+        ready_file.unlink(missing_ok=True)
         argv = [_python(), "-m", "sim_vehicle", "--world", str(world), "--base-port", "0",
-                "--ready-file", str(ready_file), "--tlog", str(self.out / "world.tlog"),
-                "--link-tlogs", str(self.out / "links")]
+                "--ready-file", str(ready_file), "--tlog", str(self.out / TRUTH_TLOG),
+                "--link-tlogs", str(self.out / LINKS_DIR)]
         argv += ["--lockstep"] if self.lockstep else ["--speedup", "max" if self.speedup == float("inf")
                                                       else str(self.speedup)]
-        self.sim = self.sup.start("sim", argv, self.out / "sim.log")
+        self.sim = self.sup.start("sim", argv, self.out / SIM_LOG)
+        self.ready = await self._until_stop(self._ready_of(self.sim, ready_file))
+        self.control = await self._until_stop(AsyncSimControl.connect(int(self.ready["control_port"])))
+
+    async def _ready_of(self, sim: Child, ready_file: Path) -> dict[str, Any]:
+        """The ready file this simulator wrote (its pid in it: no other run's file passes)."""
         loop = asyncio.get_running_loop()
         deadline = loop.time() + READY_TIMEOUT_S
-        while not ready_file.exists():
-            if not self.sim.alive:
-                raise MissionAbort(f"the simulator exited with code {self.sim.popen.returncode}: "
-                                   f"{_tail(self.out / 'sim.log')}")
+        while True:
+            with contextlib.suppress(OSError, ValueError):  # not there yet (it is written atomically)
+                info = json.loads(ready_file.read_text(encoding="utf-8"))
+                if isinstance(info, dict) and info.get("pid") == sim.popen.pid:
+                    return info
             if loop.time() > deadline:
                 raise MissionAbort(f"the simulator was not ready within {READY_TIMEOUT_S:g} s")
-            await asyncio.sleep(0.05)
-        await asyncio.sleep(0.05)  # the file is written in one go; let it land
-        self.ready = json.loads(ready_file.read_text())
-        self.control = SimControl(int(self.ready["control_port"]))
+            await asyncio.sleep(POLL_S)
 
     def _start_agents(self) -> None:
         params = json.dumps(dataclasses.asdict(self.m.params)) if dataclasses.is_dataclass(self.m.params) else "{}"
@@ -117,13 +170,18 @@ class MissionRunner:
             argv = [_python(), "-m", "flock_mav.agent", "--connect", f"udpout:127.0.0.1:{v['companion_port']}",
                     "--algorithm", self.m.algorithm, "--params-json", params,
                     "--altitude", str(self.m.vehicles.altitude_m), "--sysid", str(v["sysid"]),
-                    "--log", str(self.out / "agents" / f"agent{i:03d}.jsonl")]
+                    "--log", str(self.out / AGENTS_DIR / f"agent{i:03d}.jsonl")]
             if path:
                 argv.append(f"--path={path}")  # "=": a path starting with a negative latitude is no option
-            self.agents.append(self.sup.start(f"agent{i}", argv, self.out / "agents" / f"agent{i:03d}.log"))
+            self.agents.append(self.sup.start(f"agent{i}", argv, self.out / AGENTS_DIR / f"agent{i:03d}.log"))
+
+    async def _ask(self, op: str, **fields: Any) -> dict[str, Any]:
+        """One control request, given up on a stop signal or the simulator's death."""
+        assert self.control is not None
+        return await self._until_stop(self.control.request(op, **fields))  # type: ignore[no-any-return]
 
     # -- faults ------------------------------------------------------------------------------------
-    def _schedule_faults(self, t0: float) -> list[Fault]:
+    async def _schedule_faults(self, t0: float) -> list[Fault]:
         """Hand the simulator every fault it can time itself; return those the runner times."""
         assert self.control is not None
         mine: list[Fault] = []
@@ -132,18 +190,18 @@ class MissionRunner:
             if f.vehicle == "leader" or f.kind == "agent_kill":
                 mine.append(f)
             elif f.kind == "crash":
-                self.control.request("crash", vehicle=int(f.vehicle), at_s=at)  # type: ignore[arg-type]
+                await self._ask("crash", vehicle=int(f.vehicle), at_s=at)  # type: ignore[arg-type]
             elif f.kind == "link_loss":
-                self.control.request("link", vehicle=int(f.vehicle), link=f.link, drop=f.drop,  # type: ignore[arg-type]
-                                     delay_s=f.delay_ms / 1000.0, at_s=at)
-                self.control.request("link", vehicle=int(f.vehicle), link=f.link, drop=0.0,  # type: ignore[arg-type]
-                                     delay_s=0.0, at_s=t0 + float(f.end_s))  # type: ignore[arg-type]
+                await self._ask("link", vehicle=int(f.vehicle), link=f.link, drop=f.drop,  # type: ignore[arg-type]
+                                delay_s=f.delay_ms / 1000.0, at_s=at)
+                await self._ask("link", vehicle=int(f.vehicle), link=f.link, drop=0.0,  # type: ignore[arg-type]
+                                delay_s=0.0, at_s=t0 + float(f.end_s))  # type: ignore[arg-type]
             elif f.kind == "corrupt":
                 targets = f.vehicles or tuple(range(self.m.vehicles.count))
                 for i in targets:
-                    self.control.request("agent_fault", vehicle=i, kind="memory_corruption", variant=int(f.case or 0),
-                                         start_s=at, end_s=t0 + float(f.end_s or f.at_s), seed=self.m.schedule.seed + i,
-                                         at_s=at)
+                    await self._ask("agent_fault", vehicle=i, kind="memory_corruption", variant=int(f.case or 0),
+                                    start_s=at, end_s=t0 + float(f.end_s or f.at_s), seed=self.m.schedule.seed + i,
+                                    at_s=at)
             self.state.faults_applied.append({"kind": f.kind, "vehicle": f.vehicle, "at_s": f.at_s,
                                               "sim_t_s": at, "by": "simulator" if f not in mine else "runner"})
         return mine
@@ -157,13 +215,12 @@ class MissionRunner:
             return max(set(votes), key=votes.count)
         return live_figures.rule_leader(self.m, status)
 
-    def _apply_runner_fault(self, f: Fault, status: dict[str, Any]) -> None:
-        assert self.control is not None
+    async def _apply_runner_fault(self, f: Fault, status: dict[str, Any]) -> None:
         target = self._leader(status) if f.vehicle == "leader" else int(f.vehicle)  # type: ignore[arg-type]
         if target is None:
             return
         if f.kind == "crash":
-            self.control.request("crash", vehicle=target)
+            await self._ask("crash", vehicle=target)
         elif f.kind == "agent_kill":
             self.sup.kill(self.agents[target])  # an unexpected death: reported by the next poll
         for rec in self.state.faults_applied:
@@ -174,34 +231,38 @@ class MissionRunner:
     # -- the flight --------------------------------------------------------------------------------
     async def fly(self) -> RunState:
         """Run the whole mission; the run folder is complete whatever happens."""
+        with contextlib.ExitStack() as stack:
+            if self.signals is None:
+                self.signals = stack.enter_context(SignalLog())
+            return await self._fly(self.signals)
+
+    async def _fly(self, signals: SignalLog) -> RunState:
         wall0 = time.monotonic()
         loop = asyncio.get_running_loop()
-        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):  # SIGHUP: the terminal closed, ssh dropped
-            with contextlib.suppress(NotImplementedError, RuntimeError):
-                loop.add_signal_handler(sig, self._on_signal, sig)
+        signals.watch(loop, self._stop)
         gcs: GroundStation | None = None
         try:
             world = self._prepare()
             await self._start_sim(world)
             self._start_agents()
             gcs = GroundStation([int(v["ground_port"]) for v in self.ready["vehicles"]],
-                                log_path=self.out / "gcs.log")
+                                log_path=self.out / GCS_LOG)
             self.progress(f"connecting to {self.m.vehicles.count} vehicles through MAVSDK ...")
             await self._until_stop(gcs.connect())
             await self._until_stop(gcs.wait_ready())
             self.progress(f"arming and taking off to {self.m.vehicles.altitude_m:g} m ...")
             await self._until_stop(gcs.take_off(self.m.vehicles.altitude_m))
-            assert self.control is not None
-            t0 = float(self.control.request("status")["t_s"])
+            t0 = float((await self._ask("status"))["t_s"])
             self.state.handover_t_s = t0
+            self._t = 0.0
             self.progress(f"handover to the agents at sim t={t0:.1f} s; mission runs {self.m.duration_s:g} s")
-            pending = sorted(self._schedule_faults(t0), key=lambda f: f.at_s)
+            pending = sorted(await self._schedule_faults(t0), key=lambda f: f.at_s)
             next_line = 0.0
-            while not self._stop.is_set():
-                status = self.control.request("status")
-                t = float(status["t_s"]) - t0
+            while True:
+                status = await self._ask("status")
+                t = self._t = float(status["t_s"]) - t0
                 while pending and pending[0].at_s <= t:
-                    self._apply_runner_fault(pending.pop(0), status)
+                    await self._apply_runner_fault(pending.pop(0), status)
                 self._note_exits(t)
                 if time.monotonic() >= next_line or t >= self.m.duration_s:
                     self.state.statuses.append(_compact(status))
@@ -211,38 +272,51 @@ class MissionRunner:
                     break
                 with contextlib.suppress(TimeoutError):
                     await asyncio.wait_for(self._stop.wait(), POLL_S)
-            if not self._stop.is_set():
-                status = self.control.request("status")
-                self._note_exits(float(status["t_s"]) - t0)
-                survivors = [v["index"] for v in status["vehicles"] if not v["crashed"]]
-                self.progress(f"mission over: landing {len(survivors)} vehicles ...")
-                self.state.landed = await self._until_stop(gcs.land(survivors, timeout_s=60.0)) or []
-                self.state.end_t_s = float(self.control.request("status")["t_s"])
+                if self._stop.is_set():
+                    raise Interrupted(f"interrupted by {signals.first}")
+            status = await self._ask("status")
+            self._t = float(status["t_s"]) - t0
+            self._note_exits(self._t)
+            survivors = [v["index"] for v in status["vehicles"] if not v["crashed"]]
+            self.progress(f"mission over: landing {len(survivors)} vehicles ...")
+            self.state.landed = await self._until_stop(gcs.land(survivors, timeout_s=60.0)) or []
+            self.state.end_t_s = float((await self._ask("status"))["t_s"])
+        except Interrupted:
+            pass
         except (FlockMavError, OSError) as exc:
             self.state.error = str(exc)
         finally:
-            if gcs is not None:
-                with contextlib.suppress(Exception):
-                    await asyncio.wait_for(gcs.close(), 5.0)
-            self._shutdown()
+            await self._shutdown(gcs)
+            signals.unwatch(loop)
+            self.state.interrupted = signals.first
+            self.state.signals = list(signals.names)
             self.state.wall_s = time.monotonic() - wall0
         return self.state
 
-    async def _until_stop(self, coro: Any) -> Any:
-        task = asyncio.ensure_future(coro)
+    async def _until_stop(self, aw: Coroutine[Any, Any, Any] | asyncio.Future[Any]) -> Any:
+        """Await `aw`, unless a stop signal comes first (Interrupted) or the simulator dies (MissionAbort)."""
+        task = asyncio.ensure_future(aw)
         stopper = asyncio.ensure_future(self._stop.wait())
-        done, _ = await asyncio.wait({task, stopper}, return_when=asyncio.FIRST_COMPLETED)
-        stopper.cancel()
-        if task in done:
+        death = asyncio.ensure_future(self._sim_death())
+        try:
+            await asyncio.wait({task, stopper, death}, return_when=asyncio.FIRST_COMPLETED)
+        finally:
+            for t in (task, stopper, death):
+                t.cancel()
+            await asyncio.gather(task, stopper, death, return_exceptions=True)
+        if not task.cancelled():
             return task.result()
-        task.cancel()
-        with contextlib.suppress(asyncio.CancelledError, Exception):
-            await task
-        raise MissionAbort(f"interrupted by {self.state.interrupted}")
+        if stopper.done() and not stopper.cancelled():
+            raise Interrupted(f"interrupted by {self.signals.first if self.signals else None}")
+        raise MissionAbort(self._sim_exit_text())
 
-    def _on_signal(self, sig: int) -> None:
-        self.state.interrupted = signal.Signals(sig).name
-        self._stop.set()
+    async def _sim_death(self) -> None:
+        while self.sim is None or self.sim.alive:
+            await asyncio.sleep(POLL_S)
+
+    def _sim_exit_text(self) -> str:
+        assert self.sim is not None
+        return f"the simulator exited with code {self.sim.popen.poll()}: {_tail(self.sim.log_path)}"
 
     def _beliefs(self) -> dict[int, dict[str, Any]]:
         """Each agent's latest status record (its log's last line): believed leader, suspected count."""
@@ -254,29 +328,36 @@ class MissionRunner:
                 out[i] = json.loads(f.read().splitlines()[-1])
         return out
 
-    def _note_exits(self, t: float) -> None:
+    def _note_exits(self, t: float | None, sim_death_aborts: bool = True) -> None:
+        """Report children that ended on their own (`t`: mission time, None before the handover)."""
+        when = "before the handover" if t is None else f"at t={t:.1f} s"
         for c in self.sup.poll():
-            rec = {"process": c.name, "mission_t_s": round(t, 3), "returncode": c.returncode}
-            self.state.process_exits.append(rec)
-            self.progress(f"  ! {c.name} exited with code {c.returncode} at t={t:.1f} s; the mission goes on")
+            self.state.process_exits.append({"process": c.name, "mission_t_s": None if t is None else round(t, 3),
+                                             "returncode": c.returncode})
             if c is self.sim:
-                raise MissionAbort(f"the simulator exited with code {c.returncode}: {_tail(c.log_path)}")
+                self.progress(f"  ! the simulator exited with code {c.returncode} {when}: {_tail(c.log_path)}")
+                if sim_death_aborts:
+                    raise MissionAbort(self._sim_exit_text())
+            else:
+                self.progress(f"  ! {c.name} exited with code {c.returncode} {when}; the mission goes on")
 
-    def _shutdown(self) -> None:
-        t = None
-        if self.control is not None and self.state.handover_t_s is not None:
-            with contextlib.suppress(ControlError, OSError):
-                t = float(self.control.request("status")["t_s"]) - self.state.handover_t_s
-        with contextlib.suppress(MissionAbort):
-            self._note_exits(t if t is not None else float("nan"))
-        if self.control is not None:
-            with contextlib.suppress(ControlError, OSError):
-                self.control.request("stop")
-            self.control.close()
-        if self.sim is not None and self.sim.alive:
+    async def _shutdown(self, gcs: GroundStation | None) -> None:
+        """Stop everything this run started: at once after a signal or an error, after the simulator
+        has closed its logs at a mission's end."""
+        self._note_exits(self._t, sim_death_aborts=False)
+        ended_well = self.state.end_t_s is not None and not self._stop.is_set()
+        if not ended_well:
+            self.sup.terminate_all()  # they end while MAVSDK lets go
+        if gcs is not None:
             with contextlib.suppress(Exception):
-                self.sim.popen.wait(5.0)
-        self.sup.stop_all()
+                await asyncio.wait_for(gcs.close(), GCS_CLOSE_S)
+        if self.control is not None:
+            if ended_well and self.sim is not None and self.sim.alive:
+                with contextlib.suppress(ControlError, MissionAbort, TimeoutError):
+                    await self._until_stop(self.control.request("stop"))
+                    await asyncio.wait_for(self._until_stop(self._sim_death()), SIM_EXIT_S)
+            self.control.close()
+        self.sup.stop_all(timeout_s=STOP_GRACE_S)
 
 
 def _compact(status: dict[str, Any]) -> dict[str, Any]:
@@ -308,10 +389,13 @@ def _tail(path: Path, lines: int = 5) -> str:
 
 
 def run_mission(path: str | Path, out_dir: str | Path | None = None, progress: Callable[[str], None] = print,
-                speedup: float | None = None) -> tuple[Mission, RunState]:
-    """Load, validate and fly a mission file (nothing starts if the file is invalid)."""
+                speedup: float | None = None, overwrite: bool = False,
+                signals: SignalLog | None = None) -> tuple[Mission, RunState]:
+    """Load, validate and fly a mission file (nothing starts if the file is invalid or the run folder
+    is a used one and `overwrite` is not given)."""
     mission = load_mission(path)
     out = Path(out_dir) if out_dir else Path("runs") / f"{mission.name}-{time.strftime('%Y%m%d-%H%M%S')}"
-    runner = MissionRunner(mission, out, progress, speedup=speedup)
+    claim_run_folder(out, overwrite)
+    runner = MissionRunner(mission, out, progress, speedup=speedup, signals=signals)
     state = asyncio.run(runner.fly())
     return mission, state

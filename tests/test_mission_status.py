@@ -1,0 +1,86 @@
+"""What a run reports about its vehicles and its simulator: landed means brought down by a landing, and a
+simulator that died fails the run with its cause (real simulator, agents, MAVSDK)."""
+
+import json
+import os
+import signal
+import time
+
+import pytest
+from mission_proc import RunProc, write_mission
+from pymavlink import mavutil
+
+from flock_mav.mission.run_cmd import evaluate
+from flock_mav.mission.runner import RunState
+from flock_mav.mission.spec import parse_mission
+
+FORCE_DISARM_MAGIC = 21196
+"""MAV_CMD_COMPONENT_ARM_DISARM param2 that disarms a flying vehicle (ArduPilot's)."""
+
+
+def _force_disarm(port: int, sysid: int) -> None:
+    """Disarm vehicle `sysid` in flight from a second ground station on its ground port."""
+    conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=245, source_component=190,
+                                      dialect="ardupilotmega")
+    try:
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline:
+            conn.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS, mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+            conn.mav.command_long_send(sysid, 1, mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0,
+                                       0, FORCE_DISARM_MAGIC, 0, 0, 0, 0, 0)
+            ack = conn.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.5)
+            if ack is not None and ack.command == mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
+                assert ack.result == mavutil.mavlink.MAV_RESULT_ACCEPTED, ack
+                return
+        raise AssertionError(f"no COMMAND_ACK to the force-disarm of sysid {sysid}")
+    finally:
+        conn.close()
+
+
+@pytest.mark.slow
+def test_a_vehicle_disarmed_in_flight_is_not_listed_as_landed(tmp_path):
+    run = RunProc(write_mission(tmp_path, 6), tmp_path / "run")
+    try:
+        run.wait_line("handover to the agents")
+        vehicles = run.ready()["vehicles"]
+        _force_disarm(vehicles[1]["ground_port"], vehicles[1]["sysid"])  # falls mid-mission
+        run.wait_line("mission over: landing")
+        _force_disarm(vehicles[2]["ground_port"], vehicles[2]["sysid"])  # falls while landing
+        run.wait(120)
+        summary = json.loads((run.out / "summary.json").read_text())
+        assert summary["landed"] == [0], run.output()
+        assert run.leftovers() == []
+    finally:
+        run.cleanup()
+
+
+@pytest.mark.slow
+def test_a_simulator_that_dies_at_start_up_fails_the_run_with_its_cause(tmp_path):
+    run = RunProc(write_mission(tmp_path, 6), tmp_path / "run")
+    try:
+        os.kill(run.sim_pid(), signal.SIGKILL)
+        code = run.wait(60)
+        text = run.output()
+        assert code == 1, text
+        summary = json.loads((run.out / "summary.json").read_text())  # strict JSON: no NaN
+        assert "nan" not in text.lower() and "the mission goes on" not in text, text
+        completed = summary["criteria"]["completed"]
+        assert not completed["ok"] and "simulator exited with code -9" in completed["value"], completed
+        assert [c for c, v in summary["criteria"].items() if v["ok"]] == [], summary["criteria"]
+        assert [(e["process"], e["returncode"], e["mission_t_s"]) for e in summary["process_exits"]] == [
+            ("sim", -signal.SIGKILL, None)]
+        assert run.leftovers() == []
+    finally:
+        run.cleanup()
+
+
+def test_no_criterion_holds_for_a_mission_that_never_flew(tmp_path):
+    m = parse_mission({"name": "m", "duration_s": 5, "vehicles": {"count": 2, "layout": "line", "spacing_m": 5,
+                                                                   "altitude_m": 5},
+                       "algorithm": {"name": "move-right"}, "schedule": {"kind": "free", "rate_hz": 2},
+                       "criteria": {"no_collisions": True}}, str(tmp_path / "m.toml"))
+    state = RunState(tmp_path, error="the simulator exited with code 2: bad world")
+    checks = evaluate(m, state, None)
+    assert set(checks) >= {"completed", "agents_ran", "no_collisions"}
+    assert {name: c["ok"] for name, c in checks.items() if c["ok"]} == {}
+    assert checks["agents_ran"]["value"] == "nothing flew"
