@@ -18,8 +18,9 @@ FORCE_DISARM_MAGIC = 21196
 """MAV_CMD_COMPONENT_ARM_DISARM param2 that disarms a flying vehicle (ArduPilot's)."""
 
 
-def _force_disarm(port: int, sysid: int) -> None:
-    """Disarm vehicle `sysid` in flight from a second ground station on its ground port."""
+def _force_disarm(port: int, sysid: int) -> str:
+    """Disarm vehicle `sysid` in flight from a second ground station on its ground port; the autopilot's
+    STATUSTEXT about it."""
     conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=245, source_component=190,
                                       dialect="ardupilotmega")
     try:
@@ -31,7 +32,8 @@ def _force_disarm(port: int, sysid: int) -> None:
             ack = conn.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.5)
             if ack is not None and ack.command == mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
                 assert ack.result == mavutil.mavlink.MAV_RESULT_ACCEPTED, ack
-                return
+                text = conn.recv_match(type="STATUSTEXT", blocking=True, timeout=2.0)
+                return "" if text is None else text.text
         raise AssertionError(f"no COMMAND_ACK to the force-disarm of sysid {sysid}")
     finally:
         conn.close()
@@ -43,9 +45,10 @@ def test_a_vehicle_disarmed_in_flight_is_not_listed_as_landed(tmp_path):
     try:
         run.wait_line("handover to the agents")
         vehicles = run.ready()["vehicles"]
-        _force_disarm(vehicles[1]["ground_port"], vehicles[1]["sysid"])  # falls mid-mission
+        said = [_force_disarm(vehicles[1]["ground_port"], vehicles[1]["sysid"])]  # falls mid-mission
         run.wait_line("mission over: landing")
-        _force_disarm(vehicles[2]["ground_port"], vehicles[2]["sysid"])  # falls while landing
+        said.append(_force_disarm(vehicles[2]["ground_port"], vehicles[2]["sysid"]))  # falls while landing
+        assert all("in flight" in text for text in said), said  # both were flying when disarmed
         run.wait(120)
         summary = json.loads((run.out / "summary.json").read_text())
         assert summary["landed"] == [0], run.output()
