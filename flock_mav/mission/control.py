@@ -35,7 +35,7 @@ def decode_reply(op: str, line: bytes | str) -> dict[str, Any]:
         raise ControlError(f"control interface: {op}: the simulator closed the connection")
     try:
         reply = json.loads(line)
-    except ValueError:
+    except (ValueError, RecursionError):  # RecursionError: a line of thousands of '['s
         raise ControlError(f"control interface: {op}: a reply that is not JSON: {line[:200]!r}") from None
     if not isinstance(reply, dict) or not reply.get("ok"):
         raise ControlError(f"control interface: {op}: {reply.get('error') if isinstance(reply, dict) else reply}")
