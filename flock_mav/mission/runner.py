@@ -35,7 +35,8 @@ STATUS_PERIOD_S = 1.0
 POLL_S = 0.05
 """Wall seconds between status polls (fault timing and process supervision)."""
 SIM_EXIT_S = 5.0
-"""After a mission's end: how long the simulator gets to close its logs after the `stop` request."""
+"""After a mission's end: how long the simulator (after the `stop` request) and then the agents (after
+SIGTERM) get to close their logs."""
 STOP_GRACE_S = 1.0
 """After a signal or an error: how long the children get to end on SIGTERM before SIGKILL."""
 GCS_CLOSE_S = 1.0
@@ -322,7 +323,7 @@ class MissionRunner:
         """Each agent's latest status record (its log's last line): believed leader, suspected count."""
         out = {}
         for i in range(len(self.agents)):
-            path = self.out / "agents" / f"agent{i:03d}.jsonl"
+            path = self.out / AGENTS_DIR / f"agent{i:03d}.jsonl"
             with contextlib.suppress(OSError, ValueError, IndexError), open(path, "rb") as f:
                 f.seek(max(0, path.stat().st_size - 4096))
                 out[i] = json.loads(f.read().splitlines()[-1])
@@ -357,7 +358,7 @@ class MissionRunner:
                     await self._until_stop(self.control.request("stop"))
                     await asyncio.wait_for(self._until_stop(self._sim_death()), SIM_EXIT_S)
             self.control.close()
-        self.sup.stop_all(timeout_s=STOP_GRACE_S)
+        self.sup.stop_all(timeout_s=SIM_EXIT_S if ended_well else STOP_GRACE_S)
 
 
 def _compact(status: dict[str, Any]) -> dict[str, Any]:
