@@ -1,13 +1,17 @@
 """Interrupting `flock-mav run` (real simulator, agents, MAVSDK): it ends promptly in every state, records
 every signal, and always leaves a whole summary.json and metrics.json."""
 
+import asyncio
 import json
 import os
 import signal
+import threading
 import time
 
 import pytest
 from mission_proc import RunProc, alive, write_mission
+
+from flock_mav.mission.interrupts import SignalLog
 
 STOP_BOUND_S = 5.0
 """The issue asks for 2 s; asserted with room for a loaded 2-core machine."""
@@ -87,3 +91,26 @@ def test_every_later_signal_is_recorded_and_the_summary_is_still_written(tmp_pat
         assert run.leftovers() == []
     finally:
         run.cleanup()
+
+
+def test_a_signal_log_records_every_signal_and_wakes_the_loop_without_raising():
+    before = signal.getsignal(signal.SIGINT)
+
+    async def main(log: SignalLog) -> float:
+        stop = asyncio.Event()
+        log.watch(asyncio.get_running_loop(), stop)
+        t0 = time.monotonic()
+        # from another thread, as when the kernel picks one of MAVSDK's threads for the signal
+        threading.Timer(0.2, os.kill, (os.getpid(), signal.SIGTERM)).start()
+        await asyncio.wait_for(stop.wait(), 5.0)
+        log.unwatch(asyncio.get_running_loop())
+        return time.monotonic() - t0
+
+    with SignalLog() as log:
+        took = asyncio.run(main(log))
+        os.kill(os.getpid(), signal.SIGINT)  # a second and a third one after the loop is gone: recorded only
+        os.kill(os.getpid(), signal.SIGHUP)
+        time.sleep(0.05)
+    assert took < 2.0
+    assert log.names == ["SIGTERM", "SIGINT", "SIGHUP"] and log.first == "SIGTERM"
+    assert signal.getsignal(signal.SIGINT) is before  # put back as it was
