@@ -137,6 +137,25 @@ def test_the_speedup_flag_is_refused_by_argparse_before_anything_starts(capsys):
         assert "argument --speedup" in err and ("must be > 0" in err or "not a number" in err), err
 
 
+@pytest.mark.parametrize("speedup", ["-3", "0", "nan"])
+def test_run_with_a_bad_speedup_starts_nothing(tmp_path, speedup):
+    out = tmp_path / "run"
+    p = subprocess.run([sys.executable, "-m", "flock_mav", "run", str(MISSIONS / "ft-async-crash.toml"),
+                        "--speedup", speedup, "--out", str(out)], capture_output=True, text=True, timeout=60,
+                       check=False)
+    assert p.returncode == 2 and "argument --speedup" in p.stderr, p.stdout + p.stderr
+    assert not out.exists()
+
+
+def test_run_mission_validates_its_speedup_override(tmp_path):
+    from flock_mav.mission.runner import run_mission
+
+    with pytest.raises(MissionError) as err:
+        run_mission(MISSIONS / "ft-async-crash.toml", tmp_path / "run", speedup=-3.0)
+    assert err.value.field == "--speedup (overrides schedule.speedup)"
+    assert not (tmp_path / "run").exists()
+
+
 def test_every_vehicles_home_must_be_on_the_map(tmp_path):
     """Origin at 89 deg, the edge the geodesy accepts: the homes north of it are beyond, and the
     agent of such a vehicle would fail on its HOME_POSITION."""

@@ -16,7 +16,7 @@ import numpy as np
 
 from flock_mav.mission.interrupts import SignalLog
 from flock_mav.mission.runner import METRICS_FILE, SUMMARY_FILE, RunState, run_mission
-from flock_mav.mission.spec import Mission
+from flock_mav.mission.spec import Mission, speedup_arg
 
 NOT_FLOWN = "nothing flew"
 """The value of every criterion of a run that ended before the handover."""
@@ -26,7 +26,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     """Options of `flock-mav run`."""
     p.add_argument("mission", metavar="MISSION", help="mission TOML file (validated before anything starts)")
     p.add_argument("--out", metavar="DIR", help="run folder (default runs/NAME-TIMESTAMP)")
-    p.add_argument("--speedup", type=float, help="override the mission's sim-time speed-up")
+    p.add_argument("--speedup", type=speedup_arg, help="override the mission's speed-up (> 0, or max)")
     p.add_argument("--overwrite", action="store_true",
                    help="replace the previous run in --out (its files are removed first); without it a used "
                         "run folder is refused")

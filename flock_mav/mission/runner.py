@@ -26,7 +26,7 @@ from flock_mav.mission.control import AsyncSimControl, ControlError
 from flock_mav.mission.gcs import GroundStation
 from flock_mav.mission.interrupts import SignalLog
 from flock_mav.mission.processes import Child, Supervisor
-from flock_mav.mission.spec import Fault, Mission, load_mission
+from flock_mav.mission.spec import Fault, Mission, load_mission, with_overrides
 from flock_mav.mission.world import path_latlon, world_document, write_toml
 
 READY_TIMEOUT_S = 30.0
@@ -394,9 +394,9 @@ def run_mission(path: str | Path, out_dir: str | Path | None = None, progress: C
                 signals: SignalLog | None = None) -> tuple[Mission, RunState]:
     """Load, validate and fly a mission file (nothing starts if the file is invalid or the run folder
     is a used one and `overwrite` is not given)."""
-    mission = load_mission(path)
+    mission = with_overrides(load_mission(path), speedup=speedup)
     out = Path(out_dir) if out_dir else Path("runs") / f"{mission.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     claim_run_folder(out, overwrite)
-    runner = MissionRunner(mission, out, progress, speedup=speedup, signals=signals)
+    runner = MissionRunner(mission, out, progress, signals=signals)
     state = asyncio.run(runner.fly())
     return mission, state
