@@ -19,7 +19,7 @@ from flock_mav.errors import ParameterError
 from flock_mav.obstacles import ConvexPolygon, Disc, Obstacle, distance
 from flock_mav.protocol.frames import ned_to_thesis
 from flock_mav.protocol.geodesy import GeoPoint, TangentPlane
-from flock_mav.protocol.ports import DEFAULT_BASE_PORT, LOCALHOST
+from flock_mav.protocol.ports import DEFAULT_BASE_PORT, LOCALHOST, companion_port, swarm_port
 
 DEFAULT_ORIGIN = GeoPoint(-35.363261, 149.165230, 584.0)
 """ArduPilot SITL's default home (CMAC, Canberra)."""
@@ -32,6 +32,11 @@ ALTITUDE_MAX_M = 100.0
 """Flight altitude above home, metres: the simulated vehicles' ceiling and floor."""
 RATE_MAX_HZ = 100.0
 """Highest activation rate per vehicle."""
+PERCEPTION_SOURCES = ("sensor", "telemetry")
+"""sensor: the simulator's FLOCK_SNAPSHOT; telemetry: the swarm radio's GLOBAL_POSITION_INT fixes."""
+LOOK_TRIGGERS = ("scheduler", "own-clock")
+"""With telemetry: the simulator's scheduler sends FLOCK_LOOK, or each agent Looks on its own clock."""
+RADIO_LATENCY_MAX_MS = 10_000.0
 
 
 # -- world rules: one function per fact, raising ParameterError(name, rule, value). The checks below
@@ -73,6 +78,24 @@ def check_sensing(range_name: str, range_m: float, noise_name: str, noise_m: flo
         raise ParameterError(range_name, "must be > 0 (inf for unlimited)", range_m)
     if not (math.isfinite(noise_m) and noise_m >= 0):
         raise ParameterError(noise_name, "must be finite and >= 0", noise_m)
+
+
+def check_perception(table: str, source: str, look: str, rate_hz: float, latency_ms: float, loss: float,
+                     range_m: float) -> None:
+    """The perception table: source and Look trigger known, radio rate as an activation rate, latency
+    within [0, RADIO_LATENCY_MAX_MS] ms, loss a probability below 1, range > 0 (inf: everyone);
+    field names are `table`.FIELD."""
+    if source not in PERCEPTION_SOURCES:
+        raise ParameterError(f"{table}.source", f"must be one of {', '.join(PERCEPTION_SOURCES)}", source)
+    if look not in LOOK_TRIGGERS:
+        raise ParameterError(f"{table}.look", f"must be one of {', '.join(LOOK_TRIGGERS)}", look)
+    check_rate(f"{table}.rate_hz", rate_hz)
+    if not (math.isfinite(latency_ms) and 0 <= latency_ms <= RADIO_LATENCY_MAX_MS):
+        raise ParameterError(f"{table}.latency_ms", f"must be within [0, {RADIO_LATENCY_MAX_MS:g}] ms", latency_ms)
+    if not (math.isfinite(loss) and 0 <= loss < 1):
+        raise ParameterError(f"{table}.loss", "must be a probability within [0, 1)", loss)
+    if not range_m > 0:
+        raise ParameterError(f"{table}.range_m", "must be > 0 (inf for unlimited)", range_m)
 
 
 def check_homes(origin: GeoPoint, starts_ne: np.ndarray, start_field: Callable[[int], str]) -> None:
@@ -142,6 +165,31 @@ class Sensing:
 
 
 @dataclass(frozen=True)
+class Perception:
+    """How agents see their neighbours (sim_vehicle/README.md, Perception).
+
+    sensor: FLOCK_SNAPSHOT from the schedule (the thesis-exact option). telemetry: the swarm radio
+    carries each vehicle's GLOBAL_POSITION_INT to every other vehicle within range_m at rate_hz,
+    latency_ms late, each fix lost with probability loss; Looks are FLOCK_LOOK from the schedule
+    (look = scheduler) or the agents' own (own-clock: the simulator activates nobody).
+    dialect = false: no FLOCK_* message goes out on any companion link (a stock autopilot's view).
+    """
+
+    source: str = "sensor"
+    look: str = "scheduler"
+    rate_hz: float = 10.0
+    latency_ms: float = 0.0
+    loss: float = 0.0
+    range_m: float = math.inf
+    dialect: bool = True
+
+    @property
+    def telemetry(self) -> bool:
+        """Whether agents see through the swarm radio."""
+        return self.source == "telemetry"
+
+
+@dataclass(frozen=True)
 class Schedule:
     """When agents look (see scheduler.py): the model, rates, k and timeouts.
 
@@ -183,6 +231,7 @@ class SimConfig:
     wind: Wind = field(default_factory=Wind)
     sensing: Sensing = field(default_factory=Sensing)
     schedule: Schedule = field(default_factory=Schedule)
+    perception: Perception = field(default_factory=Perception)
     physics_hz: int = 400
     control_hz: int = 50
     truth_rate_hz: float = 10.0
@@ -247,6 +296,10 @@ def _check(c: SimConfig) -> None:
     if not math.isfinite(c.wind.from_deg):
         raise bad("wind.from_deg", "must be finite", c.wind.from_deg)
     check_sensing("sensing.range_m", c.sensing.range_m, "sensing.noise_m", c.sensing.noise_m)
+    p = c.perception
+    check_perception("perception", p.source, p.look, p.rate_hz, p.latency_ms, p.loss, p.range_m)
+    if not isinstance(p.dialect, bool):
+        raise bad("perception.dialect", "must be true or false", p.dialect)
     s = c.schedule
     if s.model not in SCHEDULES:
         raise bad("schedule.model", f"must be one of {', '.join(SCHEDULES)}", s.model)
@@ -267,7 +320,8 @@ def _check(c: SimConfig) -> None:
     check_speedup("speedup", c.speedup)
     if not (isinstance(c.base_port, int) and (c.base_port == 0 or 1024 <= c.base_port <= 65535)):
         raise bad("base_port", "must be 0 (automatic) or within [1024, 65535]", c.base_port)
-    if c.base_port and c.base_port + 10 * (c.count - 1) + 2 > 65535:
+    top = swarm_port if c.perception.telemetry else companion_port
+    if c.base_port and top(c.base_port, c.count - 1) > 65535:
         raise bad("base_port", f"leaves no room for {c.count} vehicles below port 65535", c.base_port)
     if c.duration_s is not None and not (c.duration_s > 0):
         raise bad("duration_s", "must be > 0", c.duration_s)
@@ -303,6 +357,7 @@ _SECTIONS = {
     "wind",
     "sensing",
     "schedule",
+    "perception",
     "physics",
     "truth",
     "duration_s",
@@ -386,6 +441,19 @@ def world_from_mapping(data: dict[str, Any], **overrides: Any) -> SimConfig:
             else:
                 vals[k] = _float(x, f"schedule.{k}")
         kw["schedule"] = Schedule(**vals)
+    if "perception" in data:
+        pe = _table(data["perception"], "perception", set(Perception.__dataclass_fields__))
+        pv: dict[str, Any] = {}
+        for k, x in pe.items():
+            if k in ("source", "look"):
+                pv[k] = str(x)
+            elif k == "dialect":
+                if not isinstance(x, bool):
+                    raise ParameterError("perception.dialect", "must be true or false", x)
+                pv[k] = x
+            else:
+                pv[k] = _float(x, f"perception.{k}")
+        kw["perception"] = Perception(**pv)
     if "physics" in data:
         ph = _table(data["physics"], "physics", {"hz", "control_hz"})
         if "hz" in ph:

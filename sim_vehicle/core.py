@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -37,6 +37,7 @@ SNAPSHOT_PART = 2
 AGENT_PRESENCE_S = 3.0
 """An agent counts as present for this long (wall seconds) after its last HEARTBEAT."""
 NO_INDEX = 65535
+LOOK = codec.spec("FLOCK_LOOK")
 
 
 class Port(Protocol):
@@ -78,8 +79,9 @@ class SimCore:
         self.config = config
         n = config.count
         self.n = n
-        seeds = np.random.SeedSequence(config.seed).spawn(4)
-        self.rng_world, self.rng_noise, self.rng_schedule, self.rng_faults = (np.random.default_rng(s) for s in seeds)
+        seeds = np.random.SeedSequence(config.seed).spawn(5)  # spawn(5)'s first four are spawn(4)'s
+        self.rng_world, self.rng_noise, self.rng_schedule, self.rng_faults, self.rng_radio = (
+            np.random.default_rng(s) for s in seeds)
         self.sysids = np.array([sysid(i) for i in range(n)], dtype=np.int64)
         self.plane = TangentPlane(config.origin)
         self.epoch_us = epoch_us
@@ -99,7 +101,10 @@ class SimCore:
         self.agent_active = np.zeros(n, dtype=bool)
         self.next_snapshot_id = np.ones(n, dtype=np.int64)
         self._sent_parts: list[list[bytes]] = [[] for _ in range(n)]
-        """Each vehicle's last snapshot as sent, kept for resending while it is unanswered."""
+        """Each vehicle's last snapshot (or FLOCK_LOOK) as sent, kept for resending while it is unanswered."""
+        self._look_spec = LOOK if config.perception.telemetry else SNAPSHOT
+        self.radio: Any = None
+        """The swarm radio (swarm_radio.SwarmRadio) with telemetry perception, attached by the shell."""
         self.bad_frames = 0
         self.messages_in = 0
         if config.start == "hover":
@@ -108,6 +113,10 @@ class SimCore:
     def attach(self, ports: Sequence[Sequence[Port]]) -> None:
         """Give the core its ports: ports[i][LINK_GROUND], ports[i][LINK_COMPANION]."""
         self.ports = [list(p) for p in ports]
+
+    def attach_radio(self, radio: Any) -> None:
+        """Give the core the swarm radio it steps each frame (telemetry perception)."""
+        self.radio = radio
 
     def _start_hovering(self, altitude_m: float) -> None:
         """Every vehicle starts armed, in GUIDED, holding altitude_m above its home."""
@@ -173,6 +182,8 @@ class SimCore:
         self.autopilot.now_us = self.now_us
         self.autopilot.fire(i, Event.CRASH)
         self.world.freeze(i)
+        if self.radio is not None:
+            self.radio.crash(i)
         self.tracker.retire(i)
         self.schedule.retire(i)
         self._event(mavlink.FLOCK_EVENT_CRASH, i)
@@ -199,6 +210,8 @@ class SimCore:
         self._activate(wall_s)
         for port in self._telemetry():
             port.flush()
+        if self.radio is not None:
+            self.radio.step(self.now_us)
 
     def chase_answers(self, wall_s: float) -> None:
         """Send unanswered snapshots again, and record as stragglers those unanswered too long."""
@@ -208,10 +221,13 @@ class SimCore:
         for i in self.tracker.due_resends(wall_s):
             port = self.ports[i][LINK_COMPANION]
             if port.accepts(SNAPSHOT_PART):
-                port.send_all(SNAPSHOT_PART, SNAPSHOT, self._sent_parts[i])
+                port.send_all(SNAPSHOT_PART, self._look_spec, self._sent_parts[i])
                 self.tracker.resends += 1
 
     def _activate(self, wall_s: float) -> None:
+        p = self.config.perception
+        if p.telemetry and p.look == "own-clock":
+            return  # each agent Looks on its own clock; the simulator activates nobody
         for i in self.schedule.due(self.now_us, lambda i: self.eligible(i, wall_s), self.tracker):
             self._look(i, wall_s)
 
@@ -219,6 +235,14 @@ class SimCore:
         f = self.fleet
         sid = int(self.next_snapshot_id[i])
         self.next_snapshot_id[i] += 1
+        if self.config.perception.telemetry:
+            parts = [codec.payload(LOOK, {"time_boot_ms": self.now_us // 1000, "look_id": sid})]
+            self.ports[i][LINK_COMPANION].send_all(SNAPSHOT_PART, LOOK, parts)
+            self._sent_parts[i] = parts
+            self.schedule.activated(i, self.now_us)
+            self.tracker.activate(i, sid, self.now_us, wall_s)
+            self._event(mavlink.FLOCK_EVENT_ACTIVATION, i, snapshot_id=sid, value=0.0)
+            return
         s = self.config.sensing
         snap = perception.sense(
             i,

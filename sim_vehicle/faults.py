@@ -1,4 +1,5 @@
-"""Faults as wrappers around a link: crash silence, a stopped snapshot sensor, loss and latency.
+"""Faults as wrappers around a link: crash silence, a stopped snapshot sensor, loss and latency,
+and a companion link without our dialect (a stock autopilot).
 
 Each wrapper has the Link interface (links.py) and an `inner` link; LinkPort.wrap / unwrap put
 them on and take them off. Nothing else in the simulator knows that a link is faulty.
@@ -11,6 +12,7 @@ import itertools
 
 import numpy as np
 
+from flock_mav.protocol import codec
 from sim_vehicle.core import SNAPSHOT_PART
 from sim_vehicle.links import Link
 
@@ -109,3 +111,48 @@ class Delayed(Wrapper):
     def holding(self) -> bool:
         """Whether packets are waiting."""
         return bool(self._out or self._in)
+
+
+def _dialect_ids() -> frozenset[int]:
+    from flock_mav.protocol.dialect import mavlink
+
+    return frozenset(m.id for m in mavlink.mavlink_map.values() if m.msgname.startswith("FLOCK_"))
+
+
+DIALECT_IDS = _dialect_ids()
+"""Message ids of our own dialect (FLOCK_*): what no stock autopilot sends."""
+
+
+def frame_msg_id(frame: bytes) -> int:
+    """The message id of one MAVLink 1 or 2 frame."""
+    if frame[0] == codec.STX_V2:
+        return frame[7] | frame[8] << 8 | frame[9] << 16
+    return frame[5]
+
+
+class DialectOff(Wrapper):
+    """A stock autopilot's companion link: frames of our dialect (FLOCK_*) never go out; every other
+    frame of a datagram does."""
+
+    def __init__(self, inner: Link) -> None:
+        super().__init__(inner)
+        self.dropped = 0
+
+    def send(self, kind: int, frame: bytes, now_us: int) -> None:
+        kept = []
+        start = 0
+        while True:
+            s, total = codec.next_candidate(frame, start)
+            if s < 0:
+                break
+            one = frame[s : s + total]
+            if frame_msg_id(one) in DIALECT_IDS:
+                self.dropped += 1
+            else:
+                kept.append(one)
+            start = s + total
+        if kept:
+            self.inner.send(kind, b"".join(kept), now_us)
+
+    def open_for(self, kind: int) -> bool:
+        return kind != SNAPSHOT_PART and self.inner.open_for(kind)

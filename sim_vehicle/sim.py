@@ -28,15 +28,16 @@ from flock_mav.protocol import codec
 from flock_mav.protocol.dialect import mavlink, parser
 from flock_mav.protocol.identity import AGENT_COMPID, AUTOPILOT_COMPID
 from flock_mav.protocol.modes import mode_name
-from flock_mav.protocol.ports import companion_port, control_port, ground_port
+from flock_mav.protocol.ports import companion_port, control_port, ground_port, swarm_port
 from flock_mav.protocol.tlog import TlogWriter
 from sim_vehicle.config import SimConfig
 from sim_vehicle.control_interface import ControlServer, Deferred
 from sim_vehicle.core import REPLY, SimCore
-from sim_vehicle.faults import Delayed, Lossy, Silenced, SnapshotsStopped
+from sim_vehicle.faults import Delayed, DialectOff, Lossy, Silenced, SnapshotsStopped
 from sim_vehicle.links import LinkPort, SinkEndpoint, Tap, UdpEndpoint
 from sim_vehicle.state import Phase
-from sim_vehicle.telemetry import LINK_COMPANION, LINK_GROUND, LINK_NAMES
+from sim_vehicle.swarm_radio import SwarmRadio
+from sim_vehicle.telemetry import LINK_COMPANION, LINK_GROUND, LINK_NAMES, SWARM_LINK_NAME
 from sim_vehicle.truth import TruthLog
 
 MAX_DATAGRAMS_PER_WAKE = 256
@@ -64,6 +65,8 @@ class Simulation:
         self.sel = selectors.DefaultSelector()
         self._parser = parser()
         self._endpoints: list[list[UdpEndpoint | SinkEndpoint]] = []
+        self._swarm: list[UdpEndpoint | SinkEndpoint] = []
+        """Each vehicle's swarm endpoint (telemetry perception): the radio's fixes for its agent."""
         self.ports: list[list[LinkPort]] = []
         self._writers: list[TlogWriter] = []
         self._closed = False
@@ -77,6 +80,11 @@ class Simulation:
             self.close()
             raise
         core.attach(self.ports)
+        self.radio: SwarmRadio | None = None
+        if config.perception.telemetry:
+            self.radio = SwarmRadio(config.perception, core.fleet, core.sysids, core.builder, self._swarm,
+                                    core.rng_radio, lambda: core.now_us)
+            core.attach_radio(self.radio)
         self.truth = TruthLog(config.truth_tlog, core, config.truth_rate_hz) if config.truth_tlog else None
         self._scheduled: list[tuple[int, int, str, Callable[[], object]]] = []
         self._delayed: set[tuple[int, int]] = set()
@@ -123,6 +131,24 @@ class Simulation:
             self.ports.append(
                 [LinkPort(ep, codec.Channel(int(core.sysids[i]), AUTOPILOT_COMPID), sim_us) for ep in pair]
             )
+            if not c.perception.dialect:
+                self.ports[i][LINK_COMPANION].wrap(DialectOff)
+            if c.perception.telemetry:
+                self._swarm.append(self._open_swarm(i, sink, unix_us))
+
+    def _open_swarm(self, i: int, sink: bool, unix_us: Callable[[], int]) -> UdpEndpoint | SinkEndpoint:
+        c = self.config
+        if sink:
+            ep: UdpEndpoint | SinkEndpoint = SinkEndpoint()
+        else:
+            port = swarm_port(c.base_port, i) if c.base_port else 0
+            ep = UdpEndpoint(c.bind, port, f"vehicle {i} swarm link")
+            self.sel.register(ep.sock, selectors.EVENT_READ, ("swarm", i))
+        if c.link_tlog_dir is not None:
+            w = TlogWriter(Path(c.link_tlog_dir) / f"vehicle{i:03d}-{SWARM_LINK_NAME}.tlog")
+            self._writers.append(w)
+            ep.tap = Tap(w, unix_us)
+        return ep
 
     def ports_info(self) -> dict[str, Any]:
         """What a client needs to find everything (also written to the ready file)."""
@@ -135,12 +161,15 @@ class Simulation:
             "count": self.core.n,
             "epoch_us": self.core.epoch_us,
             "truth_tlog": str(c.truth_tlog) if c.truth_tlog else None,
+            "perception": {"source": c.perception.source, "look": c.perception.look,
+                           "dialect": c.perception.dialect},
             "vehicles": [
                 {
                     "index": i,
                     "sysid": int(self.core.sysids[i]),
                     "ground_port": self._endpoints[i][0].port,
                     "companion_port": self._endpoints[i][1].port,
+                    **({"swarm_port": self._swarm[i].port} if self._swarm else {}),
                 }
                 for i in range(self.core.n)
             ],
@@ -249,6 +278,8 @@ class Simulation:
             kind, where = key.data
             if kind == "udp":
                 self._udp(key.fileobj, *where)  # type: ignore[arg-type]
+            elif kind == "swarm":
+                self._swarm_in(key.fileobj, where)  # type: ignore[arg-type]
             elif kind == "wake":
                 _drain(key.fileobj)  # type: ignore[arg-type]
             elif control is not None:
@@ -268,6 +299,18 @@ class Simulation:
             ep.peer(addr)  # type: ignore[union-attr]
             for d in self.ports[i][link].deliver(data):
                 self._datagram(i, link, d)
+
+    def _swarm_in(self, sock: socket.socket, i: int) -> None:
+        """Whatever an agent sends on its swarm connection only tells the radio where to deliver."""
+        ep = self._swarm[i]
+        for _ in range(MAX_DATAGRAMS_PER_WAKE):
+            try:
+                _, addr = sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                return
+            ep.peer(addr)  # type: ignore[union-attr]
 
     def _datagram(self, i: int, link: int, data: bytes) -> None:
         msgs, bad = codec.decode_datagram(self._parser, data)
@@ -507,6 +550,8 @@ class Simulation:
         for pair in self._endpoints:
             for ep in pair:
                 ep.close()
+        for ep in self._swarm:
+            ep.close()
         self.sel.close()
 
 

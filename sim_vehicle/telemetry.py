@@ -21,6 +21,8 @@ from sim_vehicle.state import FleetState, Phase
 LINK_GROUND = 0
 LINK_COMPANION = 1
 LINK_NAMES = ("ground", "companion")
+SWARM_LINK_NAME = "swarm"
+"""The swarm radio's link to a vehicle's agent (telemetry perception; sim_vehicle/swarm_radio.py)."""
 
 
 @dataclass(frozen=True)

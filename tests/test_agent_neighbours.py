@@ -55,7 +55,7 @@ def test_local_position_ned_is_used_only_with_a_shared_origin():
     assert np.allclose(pts[0], [4.0, 4.0], atol=1e-6)  # (east 6 - 2, north 5 - 1)
 
 
-def test_an_older_or_repeated_fix_does_not_replace_the_newer_one_nor_make_it_fresh():
+def test_an_older_or_repeated_fix_does_not_replace_the_newer_one_nor_count_as_news():
     t = NeighbourTable(own_sysid=1)
     t.set_home(ORIGIN)
     world = TangentPlane(ORIGIN)
@@ -63,26 +63,27 @@ def test_an_older_or_repeated_fix_does_not_replace_the_newer_one_nor_make_it_fre
     t.look(np.zeros(2), now_s=0.0)
     assert not t.add_global(2, 2000, *_at(world, 5.0, 0.0), now_s=0.1)  # a duplicate
     assert not t.add_global(2, 1900, *_at(world, 9.0, 0.0), now_s=0.1)  # reordered: older
-    assert t.fixes_stale == 2 and t.waiting_for(0.2) == [2]
+    assert t.fixes_stale == 2 and t.waiting_for(0.2, news_after_s=0.05) == [2]
     assert np.allclose(t.look(np.array([50.0, 50.0]), now_s=0.2).points[0], [0.0, 1.0], atol=1e-6)
 
 
-def test_no_news_is_not_no_motion_a_look_waits_for_a_newer_fix_of_every_neighbour_not_silent():
-    """The rule of docs/thesis-notes.md (Algorithm 1 with telemetry): after a Look, a neighbour whose
-    next fix has not arrived holds the next Look back until it arrives or the neighbour is silent."""
+def test_no_news_is_not_no_motion_a_look_waits_for_news_of_every_neighbour_not_silent():
+    """The rule of docs/thesis-notes.md (Algorithm 1 with telemetry): a Look waits until every
+    neighbour has a fix received at or after the time asked (the Look's start plus the latency
+    bound), or has been silent for silence_s."""
     world = TangentPlane(ORIGIN)
     t = NeighbourTable(own_sysid=1, silence_s=1.0)
     t.set_home(ORIGIN)
     t.add_global(2, 100, *_at(world, 0.0, 8.0), now_s=0.0)
     t.add_global(3, 100, *_at(world, 8.0, 0.0), now_s=0.0)
-    assert t.complete(0.0)
-    t.look(np.zeros(2), now_s=0.0)
-    assert not t.complete(0.05) and sorted(t.waiting_for(0.05)) == [2, 3]
+    assert t.complete(0.0, news_after_s=0.0)
+    news_after = 0.05  # a Look began at 0.0 over a radio with a 50 ms latency bound
+    assert not t.complete(0.05, news_after) and sorted(t.waiting_for(0.05, news_after)) == [2, 3]
     t.add_global(2, 200, *_at(world, 0.0, 8.0), now_s=0.1)  # same place, but news: no motion
-    assert t.waiting_for(0.1) == [3]
-    assert math.isclose(t.wait_left_s(0.1), 0.9)
-    assert not t.complete(0.99)
-    assert t.complete(1.0)  # 3 silent for silence_s: it keeps its last fix, motionless
+    assert t.waiting_for(0.1, news_after) == [3]
+    assert math.isclose(t.wait_left_s(0.1, news_after), 0.9)
+    assert not t.complete(0.99, news_after)
+    assert t.complete(1.0, news_after)  # 3 silent for silence_s: it keeps its last fix, motionless
     look = t.look(np.zeros(2), now_s=1.0)
     assert len(look.points) == 3 and look.silent == 1
     assert sorted(look.ages_s.round(3).tolist()) == [0.9, 1.0]
@@ -95,7 +96,7 @@ def test_a_silent_neighbour_is_kept_where_it_was_heard_last_or_forgotten_when_as
         t.set_home(ORIGIN)
         t.add_global(2, 100, *_at(world, 3.0, 4.0), now_s=0.0)
         for k in range(1, 5):
-            assert t.complete(k * 0.5)
+            assert t.complete(k * 0.5, news_after_s=k * 0.5)
             pts = t.look(np.zeros(2), now_s=k * 0.5).points
             assert len(pts) == expected
         if keep:

@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from typing import TYPE_CHECKING
 
 from flock_mav import algorithms
+from flock_mav.agent.neighbours import DEFAULT_SILENCE_S
 from flock_mav.algorithms.base import params_from_mapping
 from flock_mav.errors import ParameterError
 
@@ -23,6 +25,22 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--altitude", type=float, required=True, help="mission altitude, metres above home")
     p.add_argument("--path", default="", help="leader path waypoints 'lat,lon;lat,lon;...' (degrees)")
     p.add_argument("--sysid", type=int, help="the vehicle's system id (learned from its HEARTBEAT if not given)")
+    p.add_argument("--perception", choices=("sensor", "telemetry"), default="sensor",
+                   help="sensor: the simulator's FLOCK_SNAPSHOT (default); telemetry: neighbours' GLOBAL_POSITION_INT "
+                   "heard on --swarm")
+    p.add_argument("--swarm", help="with telemetry: pymavlink connection of the swarm channel, e.g. "
+                   "udpin:0.0.0.0:14600 (a radio, a router's output) or udpout:127.0.0.1:PORT (the simulator's)")
+    p.add_argument("--look", choices=("scheduler", "own-clock"), default="scheduler",
+                   help="with telemetry: Look at the simulator's FLOCK_LOOK (default), or on the vehicle's clock")
+    p.add_argument("--look-rate", type=float, default=0.0, help="own-clock Looks per second of vehicle time")
+    p.add_argument("--look-jitter", type=float, default=0.0, help="own-clock: each period times 1 +- this share")
+    p.add_argument("--silence", type=float, default=DEFAULT_SILENCE_S,
+                   help="seconds without a fix after which a neighbour is silent (kept motionless at its last fix)")
+    p.add_argument("--latency-ms", type=float, default=0.0,
+                   help="the swarm channel's latency bound: a Look waits for fixes received this much after it began")
+    p.add_argument("--forget-silent", action="store_true", help="drop silent neighbours instead of keeping them")
+    p.add_argument("--range", type=float, default=math.inf, help="with telemetry: only neighbours within this (m)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the own-clock jitter")
     p.add_argument("--log", help="append JSON Lines status records to this file")
     p.add_argument("--duration", type=float, help="stop after this many wall seconds")
 
@@ -58,7 +76,26 @@ def build_core(args: argparse.Namespace) -> AgentCore:
     params = params_from_mapping(alg.Params, values, where="--param") if values else alg.Params()
     if not args.altitude > 0:
         raise ParameterError("--altitude", "must be > 0", args.altitude)
-    config = AgentConfig(altitude_m=args.altitude, path_latlon=parse_path(args.path), sysid=args.sysid)
+    telemetry = args.perception == "telemetry"
+    if telemetry and not args.swarm:
+        raise ParameterError("--swarm", "telemetry perception needs the swarm channel's connection string")
+    if args.swarm and not telemetry:
+        raise ParameterError("--swarm", "is for --perception telemetry")
+    if telemetry and args.look == "own-clock" and not (math.isfinite(args.look_rate) and 0 < args.look_rate <= 100):
+        raise ParameterError("--look-rate", "own-clock Looks need a rate within (0, 100] Hz", args.look_rate)
+    if not (math.isfinite(args.look_jitter) and 0 <= args.look_jitter < 1):
+        raise ParameterError("--look-jitter", "must be within [0, 1)", args.look_jitter)
+    if not (math.isfinite(args.silence) and args.silence > 0):
+        raise ParameterError("--silence", "must be a finite number of seconds > 0", args.silence)
+    if not (math.isfinite(args.latency_ms) and 0 <= args.latency_ms <= 10_000):
+        raise ParameterError("--latency-ms", "must be within [0, 10000] ms", args.latency_ms)
+    if not args.range > 0:
+        raise ParameterError("--range", "must be > 0 (inf: unlimited)", args.range)
+    config = AgentConfig(altitude_m=args.altitude, path_latlon=parse_path(args.path), sysid=args.sysid,
+                         perception=args.perception, look=args.look, look_rate_hz=args.look_rate,
+                         look_jitter=args.look_jitter, silence_s=args.silence,
+                         latency_s=args.latency_ms / 1000.0, keep_silent=not args.forget_silent,
+                         range_m=args.range, seed=args.seed)
     return AgentCore(alg, params, config)
 
 
@@ -67,6 +104,6 @@ def run(args: argparse.Namespace) -> int:
     from flock_mav.agent.shell import AgentProcess, status_line, write_line
 
     core = build_core(args)
-    last = AgentProcess(core, args.connect, args.log).run(args.duration)
+    last = AgentProcess(core, args.connect, args.log, swarm=args.swarm).run(args.duration)
     write_line(status_line(last))
     return 0

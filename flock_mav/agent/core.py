@@ -1,10 +1,13 @@
 """The onboard agent's logic, sans-IO: decoded MAVLink messages in, messages to send out.
 
 One activation per complete neighbour snapshot (FLOCK_SNAPSHOT parts), once the vehicle is armed,
-in GUIDED and at mission altitude: convert the snapshot from the vehicle's LOCAL_NED to the thesis
-frame (same origin: the vehicle's home), run the algorithm's `step`, send the destination as a
-SET_POSITION_TARGET_LOCAL_NED and publish what the agent believed (FLOCK_AGENT_BELIEF,
-FLOCK_AGENT_SUSPECTED). Time comes in as arguments; nothing here reads a clock or a socket.
+in GUIDED and at mission altitude (sensor perception); or, with telemetry perception, one per Look
+(the simulator's FLOCK_LOOK, or the agent's own clock) over the neighbour table fed from the swarm
+channel (neighbours.py), with the agent's own position from its vehicle's LOCAL_POSITION_NED.
+Then: convert the snapshot from the vehicle's LOCAL_NED to the thesis frame (same origin: the
+vehicle's home), run the algorithm's `step`, send the destination as a SET_POSITION_TARGET_LOCAL_NED
+and publish what the agent believed (FLOCK_AGENT_BELIEF, FLOCK_AGENT_SUSPECTED). Time comes in as
+arguments; nothing here reads a clock or a socket.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from flock_mav.agent.neighbours import DEFAULT_SILENCE_S, NeighbourTable
 from flock_mav.algorithms.base import Algorithm, Report, Snapshot
 from flock_mav.geometry import canonical_order
 from flock_mav.memory_corruption import corrupt_memory
@@ -37,6 +41,14 @@ SUSPECTED_PER_PART = 20
 BELIEF_IS_LEADER, BELIEF_HAS_RANK, BELIEF_HAS_LEADER, BELIEF_HAS_TARGET = 1, 2, 4, 8
 MEMORY_CORRUPTION = 1
 HEARTBEAT_PERIOD_MS = 1000
+PERCEPTIONS = ("sensor", "telemetry")
+LOOK_TRIGGERS = ("scheduler", "own-clock")
+MAV_CMD_SET_MESSAGE_INTERVAL = 511
+OWN_POSITION_HZ = 20.0
+"""With telemetry perception the agent asks its vehicle for LOCAL_POSITION_NED at this rate: its own
+position at a Look, and its clock (the vehicle's time_boot_ms), are then at most 50 ms old."""
+OWN_CLOCK_STEP_S = 1.0 / OWN_POSITION_HZ
+"""How far the agent's clock may lag its vehicle's: it reads time from that stream."""
 
 
 @dataclass(frozen=True)
@@ -74,7 +86,45 @@ class AgentConfig:
     altitude_tolerance_m: float = 1.0
     link_timeout_s: float = 3.0
     sysid: int | None = None
+    perception: str = "sensor"
+    look: str = "scheduler"
+    """telemetry: Look at the simulator's FLOCK_LOOK (scheduler) or every 1/look_rate_hz of vehicle time."""
+    look_rate_hz: float = 0.0
+    look_jitter: float = 0.0
+    """own-clock: each period is 1/look_rate_hz times (1 + jitter * u), u uniform in [-1, 1]."""
+    silence_s: float = DEFAULT_SILENCE_S
+    latency_s: float = 0.0
+    """The swarm channel's latency bound: a fix received latency_s + OWN_CLOCK_STEP_S after a Look
+    began was taken after it (docs/thesis-notes.md, Algorithm 1 with telemetry)."""
+    keep_silent: bool = True
+    range_m: float = math.inf
+    seed: int = 0
 
+
+@dataclass
+class TelemetryStats:
+    """What telemetry perception saw at its Looks (the agent's log)."""
+
+    looks: int = 0
+    looks_waited: int = 0
+    """Looks held back because a neighbour had no news yet."""
+    wait_s_max: float = 0.0
+    fixes_used: int = 0
+    fix_age_s_sum: float = 0.0
+    fix_age_s_max: float = 0.0
+    """Seconds from a fix's arrival to the Look that used it (agent's clock), over fixes not silent."""
+    fix_lag_ms_max: float = 0.0
+    """Vehicle time at the Look minus the fix's time_boot_ms, over fixes not silent (a shared clock)."""
+    silent_seen: int = 0
+    """Neighbour entries seen silent at Looks (kept at their last fix)."""
+
+    def as_dict(self, table: NeighbourTable) -> dict[str, Any]:
+        mean = self.fix_age_s_sum / self.fixes_used if self.fixes_used else 0.0
+        return {"looks": self.looks, "looks_waited": self.looks_waited, "wait_s_max": round(self.wait_s_max, 3),
+                "fixes_used": self.fixes_used, "fix_age_s_mean": round(mean, 4),
+                "fix_age_s_max": round(self.fix_age_s_max, 3), "fix_lag_ms_max": self.fix_lag_ms_max,
+                "silent_seen": self.silent_seen, "fixes_in": table.fixes_in, "fixes_stale": table.fixes_stale,
+                "neighbours": len(table.fixes)}
 
 @dataclass
 class _Corruption:
@@ -95,6 +145,25 @@ class AgentCore:
     stats: AgentStats = field(default_factory=AgentStats)
 
     def __post_init__(self) -> None:
+        c = self.config
+        if c.perception not in PERCEPTIONS:
+            raise ValueError(f"perception must be one of {PERCEPTIONS}, got {c.perception!r}")
+        if c.look not in LOOK_TRIGGERS:
+            raise ValueError(f"look must be one of {LOOK_TRIGGERS}, got {c.look!r}")
+        if c.perception == "telemetry" and c.look == "own-clock" and not c.look_rate_hz > 0:
+            raise ValueError("own-clock Looks need look_rate_hz > 0")
+        self.telemetry = c.perception == "telemetry"
+        self.table = NeighbourTable(c.sysid, c.silence_s, c.keep_silent, c.range_m)
+        self.tstats = TelemetryStats()
+        self.own_ne: np.ndarray | None = None
+        self._own_ms = -1
+        self._pending: tuple[int, int] | None = None
+        """The Look waiting for fresh fixes: (look id, its time_boot_ms)."""
+        self._pending_since_s = 0.0
+        self._next_look_ms: int | None = None
+        self._own_looks = 0
+        self._rng = np.random.default_rng(c.seed)
+        self._interval_asked = False
         self.assembler = Assembler()
         self.memory: Any = None if self.algorithm.oblivious else self.algorithm.initial_memory(self.params)
         self.sysid: int | None = self.config.sysid
@@ -148,6 +217,7 @@ class AgentCore:
             return []
         if self.sysid is None and kind == "HEARTBEAT" and src_comp == AUTOPILOT_COMPID:
             self.sysid = src_sys
+            self.table.own_sysid = src_sys
         if src_sys != self.sysid or src_comp != AUTOPILOT_COMPID:
             return []
         self.last_heard_s = now_s
@@ -159,6 +229,22 @@ class AgentCore:
             self.mode = int(msg.custom_mode)
         elif kind == "LOCAL_POSITION_NED":
             self.altitude_m = -float(msg.z)
+            if self.telemetry and int(msg.time_boot_ms) >= self._own_ms:
+                self._own_ms = int(msg.time_boot_ms)
+                self.own_ne = np.array([float(msg.x), float(msg.y)])
+                self.sim_time_ms = max(self.sim_time_ms, int(msg.time_boot_ms))
+        elif kind == "GLOBAL_POSITION_INT" and self.telemetry:
+            self.sim_time_ms = max(self.sim_time_ms, int(msg.time_boot_ms))
+        elif kind == "FLOCK_LOOK" and self.telemetry and self.config.look == "scheduler":
+            self.sim_time_ms = max(self.sim_time_ms, int(msg.time_boot_ms))
+            look_id = int(msg.look_id)
+            if look_id == self._answered_id:
+                if self.flying and self.link_up:  # resent: our answer was lost; the same answer again
+                    self.stats.answers_repeated += 1
+                    out.extend(self._answer)
+            elif self._pending is None or self._pending[0] != look_id:
+                self._pending = (look_id, int(msg.time_boot_ms))
+                self._pending_since_s = self.clock_s
         elif kind in ("GPS_GLOBAL_ORIGIN", "HOME_POSITION"):
             if self.home is None:
                 self._set_home(msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0)
@@ -182,11 +268,86 @@ class AgentCore:
             self._add_fault(msg)
         if kind != "FLOCK_SNAPSHOT":
             self._corrupt_if_due(at_window_start=True)
+        if self.telemetry:
+            out.extend(self._ask_own_position())
+            out.extend(self._look_if_due())
         if self.flying != self._announced_flying or self.sim_time_ms - self._heartbeat_ms >= HEARTBEAT_PERIOD_MS:
             # at once when we become (in)active, and at 1 Hz of the vehicle's clock, which may run
             # faster than ours: a link that stops hearing us stops streaming to us
             out.extend(self.heartbeat())
         return out
+
+    @property
+    def clock_s(self) -> float:
+        """The agent's clock: its vehicle's time (time_boot_ms), seconds."""
+        return self.sim_time_ms / 1000.0
+
+    def receive_swarm(self, msg: Any) -> list[Outgoing]:
+        """Feed one decoded message from the swarm channel (telemetry perception): a neighbour's fix."""
+        kind = msg.get_type()
+        if kind == "GLOBAL_POSITION_INT":
+            self.table.add_global(msg.get_srcSystem(), int(msg.time_boot_ms), msg.lat / 1e7, msg.lon / 1e7,
+                                  msg.alt / 1000.0, self.clock_s)
+        return self._look_if_due() if self.telemetry else []
+
+    def _ask_own_position(self) -> list[Outgoing]:
+        if self._interval_asked or self.sysid is None:
+            return []
+        self._interval_asked = True
+        return [Outgoing("COMMAND_LONG", {
+            "target_system": self.sysid, "target_component": AUTOPILOT_COMPID,
+            "command": MAV_CMD_SET_MESSAGE_INTERVAL, "confirmation": 0,
+            "param1": 32.0, "param2": 1e6 / OWN_POSITION_HZ, "param3": 0.0, "param4": 0.0, "param5": 0.0,
+            "param6": 0.0, "param7": 0.0})]  # 32: LOCAL_POSITION_NED
+
+    def _look_if_due(self) -> list[Outgoing]:
+        """Telemetry perception: start a Look on the agent's own clock when due, and run the pending
+        Look once every neighbour has news or is silent (neighbours.py)."""
+        now = self.clock_s
+        ready = self.flying and self.link_up and self.own_ne is not None and self.home is not None
+        if self.config.look == "own-clock":
+            if not ready:
+                self._next_look_ms = None
+            elif self._pending is None:
+                if self._next_look_ms is None:
+                    self._next_look_ms = self.sim_time_ms + self._look_period_ms()
+                elif self.sim_time_ms >= self._next_look_ms:
+                    self._own_looks += 1
+                    self._pending = (self._own_looks, self.sim_time_ms)
+                    self._pending_since_s = now
+        news_after = self._pending_since_s + self.config.latency_s + OWN_CLOCK_STEP_S
+        if self._pending is None or not ready or not self.table.complete(now, news_after):
+            return []
+        look_id, look_ms = self._pending
+        self._pending = None
+        waited = now - self._pending_since_s
+        if waited > 0:
+            self.tstats.looks_waited += 1
+            self.tstats.wait_s_max = max(self.tstats.wait_s_max, waited)
+        if self.config.look == "own-clock":
+            self._next_look_ms = self.sim_time_ms + self._look_period_ms()
+        own = ned_to_thesis(self.own_ne)
+        seen = self.table.look(own, now, self.sim_time_ms)
+        st = self.tstats
+        st.looks += 1
+        live = seen.ages_s < self.table.silence_s
+        st.fixes_used += int(live.sum())
+        st.fix_age_s_sum += float(seen.ages_s[live].sum())
+        if live.any():
+            st.fix_age_s_max = max(st.fix_age_s_max, float(seen.ages_s[live].max()))
+            st.fix_lag_ms_max = max(st.fix_lag_ms_max, float(seen.fix_lags_ms[live].max()))
+        st.silent_seen += seen.silent
+        snapshot = Snapshot(seen.points, seen.own, np.zeros((0, 2)), self.path_xy)
+        self.notes.append({"event": "look", "look_id": look_id, "waited_s": round(waited, 3),
+                           "neighbours": len(seen.ages_s), "silent": seen.silent,
+                           "age_s_max": round(float(seen.ages_s[live].max()), 3) if live.any() else None,
+                           "lag_ms_max": float(seen.fix_lags_ms[live].max()) if live.any() else None})
+        return self._step(snapshot, look_id, look_ms)
+
+    def _look_period_ms(self) -> int:
+        c = self.config
+        factor = 1.0 + c.look_jitter * float(self._rng.uniform(-1.0, 1.0))
+        return max(1, round(1000.0 / c.look_rate_hz * factor))
 
     def tick(self, now_s: float) -> list[Outgoing]:
         """Called by the shell about once a second: our HEARTBEAT, and link supervision."""
@@ -209,6 +370,7 @@ class AgentCore:
 
     def _set_home(self, lat: float, lon: float, alt: float) -> None:
         self.home = GeoPoint(lat, lon, alt)
+        self.table.set_home(self.home)
         if self.config.path_latlon:
             plane = TangentPlane(self.home)
             lat_a = np.array([p[0] for p in self.config.path_latlon])
@@ -253,7 +415,10 @@ class AgentCore:
                 self._ignored_id = snap.snapshot_id
             self.assembler.reopen()  # a resent copy may find us ready
             return []
-        snapshot = self.to_snapshot(snap)
+        return self._step(self.to_snapshot(snap), snap.snapshot_id, snap.time_boot_ms)
+
+    def _step(self, snapshot: Snapshot, snapshot_id: int, time_boot_ms: int) -> list[Outgoing]:
+        """One activation on `snapshot` (thesis frame): the step, the setpoint and the beliefs."""
         try:
             result = self.algorithm.step(snapshot, self.memory, self.params)
             dest = np.asarray(result.destination, dtype=np.float64)
@@ -269,17 +434,17 @@ class AgentCore:
         self.last_destination = dest
         north, east = thesis_to_ned(dest)
         out = [Outgoing("SET_POSITION_TARGET_LOCAL_NED", {
-            "time_boot_ms": snap.time_boot_ms, "target_system": self.sysid, "target_component": AUTOPILOT_COMPID,
+            "time_boot_ms": time_boot_ms, "target_system": self.sysid, "target_component": AUTOPILOT_COMPID,
             "coordinate_frame": MAV_FRAME_LOCAL_NED, "type_mask": POSITION_ONLY_TYPE_MASK,
             "x": float(north), "y": float(east), "z": -self.config.altitude_m,
             "vx": 0.0, "vy": 0.0, "vz": 0.0, "afx": 0.0, "afy": 0.0, "afz": 0.0, "yaw": 0.0, "yaw_rate": 0.0})]
         self.stats.setpoints += 1
-        out.extend(self._beliefs(snap, snapshot, dest, result.report))
-        self._answered_id, self._answer = snap.snapshot_id, out
+        out.extend(self._beliefs(snapshot_id, time_boot_ms, snapshot, dest, result.report))
+        self._answered_id, self._answer = snapshot_id, out
         self._corrupt_if_due()
         return out
 
-    def _beliefs(self, snap: WireSnapshot, snapshot: Snapshot, dest: np.ndarray,
+    def _beliefs(self, snapshot_id: int, time_boot_ms: int, snapshot: Snapshot, dest: np.ndarray,
                  report: Report | None) -> list[Outgoing]:
         nan = float("nan")
         flags = 0
@@ -309,8 +474,8 @@ class AgentCore:
                 suspected = np.asarray(report.suspected, dtype=np.float64).reshape(-1, 2)
         dn, de = thesis_to_ned(dest)
         out = [Outgoing("FLOCK_AGENT_BELIEF", {
-            "memory_digest": memory_digest(self.memory), "time_boot_ms": snap.time_boot_ms,
-            "snapshot_id": snap.snapshot_id, "activation_count": self.stats.activations,
+            "memory_digest": memory_digest(self.memory), "time_boot_ms": time_boot_ms,
+            "snapshot_id": snapshot_id, "activation_count": self.stats.activations,
             "leader_x": leader_ne[0], "leader_y": leader_ne[1], "target_x": target_ne[0], "target_y": target_ne[1],
             "destination_x": float(dn), "destination_y": float(de), "rank": rank, "robot_count": count,
             "suspected_count": len(suspected), "flags": flags})]
@@ -320,7 +485,7 @@ class AgentCore:
             chunk = ned[i * SUSPECTED_PER_PART:(i + 1) * SUSPECTED_PER_PART]
             xs = [float(v) for v in chunk[:, 0]] + [0.0] * (SUSPECTED_PER_PART - len(chunk))
             ys = [float(v) for v in chunk[:, 1]] + [0.0] * (SUSPECTED_PER_PART - len(chunk))
-            out.append(Outgoing("FLOCK_AGENT_SUSPECTED", {"snapshot_id": snap.snapshot_id, "x": xs, "y": ys,
+            out.append(Outgoing("FLOCK_AGENT_SUSPECTED", {"snapshot_id": snapshot_id, "x": xs, "y": ys,
                                                           "part_index": i, "part_count": parts,
                                                           "count": len(chunk)}))
         return out

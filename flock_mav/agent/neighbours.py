@@ -6,11 +6,12 @@ the latest fix of every system id and, at a Look, gives the points in the agent'
 (x east, y north, origin its home), identities dropped and sorted by position. Time is the agent's
 clock, passed in as `now_s`; nothing here reads a clock or a socket.
 
-"No news" is not "no motion" (docs/thesis-notes.md, Algorithm 1 with telemetry): a neighbour is
-*fresh* once a fix newer than the one the previous Look used has arrived, and *silent* once nothing
-has been heard from it for `silence_s`. A Look is complete when every neighbour is fresh or silent;
-a silent neighbour keeps its last fix, motionless (the crash model: a crashed vehicle goes link-silent
-where it stopped), unless `keep_silent` is off (algorithms without failure detection forget it).
+"No news" is not "no motion" (docs/thesis-notes.md, Algorithm 1 with telemetry): a Look that begins
+at t asks for news of every neighbour, a fix received at or after t + the radio's latency bound (so
+taken after t), and is complete when every neighbour has news or is *silent*, unheard for
+`silence_s`. A silent neighbour keeps its last fix, motionless (the crash model: a crashed vehicle
+goes link-silent where it stopped), unless `keep_silent` is off (algorithms without failure
+detection forget it).
 """
 
 from __future__ import annotations
@@ -42,8 +43,6 @@ class Fix:
     alt_m: float = math.nan
     local_ne: tuple[float, float] | None = None
     """North, east in the shared LOCAL_NED origin (LOCAL_POSITION_NED), when that is the source."""
-    fresh: bool = True
-    """A fix newer than the one the previous Look used."""
 
 
 @dataclass(frozen=True)
@@ -122,29 +121,30 @@ class NeighbourTable:
         fix.local_ne = (north_m, east_m)
         return True
 
-    # -- freshness ------------------------------------------------------------------------------
+    # -- news ---------------------------------------------------------------------------------
     def silent(self, fix: Fix, now_s: float) -> bool:
         """Whether nothing has been heard from `fix`'s system for silence_s."""
         return now_s - fix.received_s >= self.silence_s
 
-    def waiting_for(self, now_s: float) -> list[int]:
-        """System ids without news since the previous Look that are not silent yet: a Look now would
-        see them where they were (no news), which Algorithm 1 cannot tell from no motion."""
-        return [s for s, f in self.fixes.items() if not f.fresh and not self.silent(f, now_s)]
+    def waiting_for(self, now_s: float, news_after_s: float) -> list[int]:
+        """System ids with no fix received at or after `news_after_s` that are not silent yet: a Look
+        now would see them where they were (no news), which Algorithm 1 cannot tell from no motion."""
+        return [s for s, f in self.fixes.items() if f.received_s < news_after_s and not self.silent(f, now_s)]
 
-    def complete(self, now_s: float) -> bool:
-        """Whether a Look now sees every neighbour fresh or silent."""
-        return not self.waiting_for(now_s)
+    def complete(self, now_s: float, news_after_s: float) -> bool:
+        """Whether every neighbour has a fix received at or after `news_after_s`, or is silent."""
+        return not self.waiting_for(now_s, news_after_s)
 
-    def wait_left_s(self, now_s: float) -> float:
-        """How long until the Look is complete at the latest (every unfresh neighbour silent), 0 if it is."""
-        waits = [f.received_s + self.silence_s - now_s for f in self.fixes.values() if not f.fresh]
+    def wait_left_s(self, now_s: float, news_after_s: float) -> float:
+        """How long a Look waits at the latest (until every neighbour without news is silent), 0 if complete."""
+        waits = [f.received_s + self.silence_s - now_s for s, f in self.fixes.items()
+                 if s in self.waiting_for(now_s, news_after_s)]
         return max(0.0, max(waits, default=0.0))
 
     # -- the Look -------------------------------------------------------------------------------
     def look(self, own_xy: np.ndarray, now_s: float, own_time_ms: int = 0) -> TableLook:
         """The snapshot now: every neighbour's latest fix in the thesis frame plus `own_xy`, sorted by
-        position; marks every fix as used (not fresh). Needs the home (set_home) for global fixes."""
+        position. Needs the home (set_home) for global fixes."""
         own = np.asarray(own_xy, dtype=np.float64).reshape(2)
         if not self.keep_silent:
             for s in [s for s, f in self.fixes.items() if self.silent(f, now_s)]:
@@ -161,8 +161,6 @@ class NeighbourTable:
         ages = np.array([now_s - f.received_s for f in used], dtype=np.float64)
         lags = np.array([own_time_ms - f.time_boot_ms for f in used], dtype=np.float64)
         silent = sum(1 for f in used if self.silent(f, now_s))
-        for f in fixes:
-            f.fresh = False
         return TableLook(points, own, ages, lags, silent)
 
     def _north_east(self, fixes: list[Fix]) -> np.ndarray:

@@ -1,5 +1,7 @@
 """The agent process: a pymavlink link to the vehicle's companion port around the sans-IO core.
 
+With telemetry perception, a second pymavlink connection (any connection string: the simulator's
+swarm port, a radio, a router's output) carries the neighbours' fixes to the core's neighbour table.
 Reads messages, feeds them to AgentCore, sends what it answers; a HEARTBEAT and a status record
 every second; SIGTERM or SIGINT ends it with a last status line. It decides nothing itself.
 """
@@ -23,19 +25,29 @@ DEFAULT_SYSID = 1
 """Our source system until the vehicle's HEARTBEAT tells its own (ArduPilot's default SYSID_THISMAV)."""
 POLL_S = 0.05
 TICK_S = 1.0
+MAX_SWARM_PER_POLL = 1000
 
 
 class AgentProcess:
     """One agent on one MAVLink connection string (e.g. `udpout:127.0.0.1:14551`)."""
 
-    def __init__(self, core: AgentCore, connect: str, log_path: str | None = None) -> None:
+    def __init__(self, core: AgentCore, connect: str, log_path: str | None = None, swarm: str | None = None) -> None:
         self.core = core
         self.connect = connect
         self.conn = mavutil_connection(connect, source_system=core.sysid or DEFAULT_SYSID,
                                        source_component=AGENT_COMPID)
+        self.swarm = swarm
+        self.swarm_conn: Any = None
+        if swarm is not None:
+            from pymavlink import mavutil
+
+            # common dialect only: a neighbour's fixes are what any autopilot sends
+            self.swarm_conn = mavutil.mavlink_connection(swarm, source_system=core.sysid or DEFAULT_SYSID,
+                                                         source_component=AGENT_COMPID)
         self.log: IO[str] | None = open(log_path, "a", encoding="utf-8") if log_path else None  # noqa: SIM115
         self.stop_reason: str | None = None
         self.received: dict[str, int] = {}
+        self.swarm_received = 0
 
     def _send(self, out: Outgoing) -> None:
         mav = self.conn.mav
@@ -44,9 +56,16 @@ class AgentProcess:
         mav.send(msg)
 
     def _record(self, event: str, **extra: Any) -> dict[str, Any]:
-        rec = {"wall_s": round(time.time(), 3), "event": event, "sysid": self.core.sysid,
-               "sim_time_ms": self.core.sim_time_ms, "flying": self.core.flying, "link_up": self.core.link_up,
-               **self.core.stats.as_dict(self.core.assembler), **self.core.belief_summary(), **extra}
+        core = self.core
+        if event == "look":  # one per Look: kept short
+            rec: dict[str, Any] = {"event": event, "sim_time_ms": core.sim_time_ms, **extra}
+            if self.log is not None:
+                self.log.write(json.dumps(rec) + "\n")
+            return rec
+        telemetry = {"telemetry": core.tstats.as_dict(core.table)} if core.telemetry else {}
+        rec = {"wall_s": round(time.time(), 3), "event": event, "sysid": core.sysid,
+               "sim_time_ms": core.sim_time_ms, "flying": core.flying, "link_up": core.link_up,
+               **core.stats.as_dict(core.assembler), **core.belief_summary(), **telemetry, **extra}
         if self.log is not None:
             self.log.write(json.dumps(rec) + "\n")
             self.log.flush()
@@ -72,13 +91,19 @@ class AgentProcess:
                 if now >= next_tick:
                     for out in self.core.tick(now):
                         self._send(out)
+                    if self.swarm_conn is not None:  # tells a udpout peer (the simulator's radio) where we are
+                        self.swarm_conn.mav.srcSystem = self.core.sysid or DEFAULT_SYSID
+                        self.swarm_conn.mav.heartbeat_send(18, 8, 0, 0, 3)
                     if self.core.sysid is not None:
                         self._record("status")
                     next_tick = now + TICK_S
+                if self.swarm_conn is not None:
+                    self._drain_swarm()
                 msg = self.conn.recv_msg()
                 if msg is None:
+                    ports = [self.conn.port] + ([self.swarm_conn.port] if self.swarm_conn is not None else [])
                     with contextlib.suppress(InterruptedError, OSError, ValueError):
-                        select.select([self.conn.port], [], [], POLL_S)
+                        select.select(ports, [], [], POLL_S)
                     continue
                 self.received[msg.get_type()] = self.received.get(msg.get_type(), 0) + 1
                 for out in self.core.receive(msg, time.monotonic()):
@@ -91,7 +116,19 @@ class AgentProcess:
             if self.log is not None:
                 self.log.close()
             self.conn.close()
+            if self.swarm_conn is not None:
+                self.swarm_conn.close()
         return last
+
+    def _drain_swarm(self) -> None:
+        """Feed every fix waiting on the swarm connection to the core."""
+        for _ in range(MAX_SWARM_PER_POLL):
+            msg = self.swarm_conn.recv_msg()
+            if msg is None:
+                return
+            self.swarm_received += 1
+            for out in self.core.receive_swarm(msg):
+                self._send(out)
 
 
 def status_line(rec: dict[str, Any]) -> str:

@@ -20,6 +20,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from flock_mav.errors import FlockMavError
 from flock_mav.mission import live as live_figures
 from flock_mav.mission.control import AsyncSimControl, ControlError
@@ -29,6 +31,8 @@ from flock_mav.mission.processes import Child, Supervisor
 from flock_mav.mission.spec import Fault, Mission, load_mission, with_overrides
 from flock_mav.mission.world import path_latlon, world_document, write_toml
 
+FAULT_TOLERANT = ("ft", "fr", "fr-mc")
+"""Algorithms that detect crashes by stillness: with telemetry they keep silent neighbours (the crash model)."""
 READY_TIMEOUT_S = 30.0
 STATUS_PERIOD_S = 1.0
 """Wall seconds between progress lines."""
@@ -174,7 +178,26 @@ class MissionRunner:
                     "--log", str(self.out / AGENTS_DIR / f"agent{i:03d}.jsonl")]
             if path:
                 argv.append(f"--path={path}")  # "=": a path starting with a negative latitude is no option
+            argv += self._perception_args(i, v)
             self.agents.append(self.sup.start(f"agent{i}", argv, self.out / AGENTS_DIR / f"agent{i:03d}.log"))
+
+    def _perception_args(self, i: int, vehicle: dict[str, Any]) -> list[str]:
+        """Agent i's perception options: nothing for the sensor; the swarm port, Look trigger and rates
+        for telemetry (own-clock: vehicle i's own rate, rate_hz (1 + rate_spread u_i), as the free schedule)."""
+        p, s = self.m.perception, self.m.schedule
+        if not p.telemetry:
+            return []
+        argv = ["--perception", "telemetry", "--swarm", f"udpout:127.0.0.1:{vehicle['swarm_port']}",
+                "--look", p.look, "--silence", repr(p.silence_s), "--latency-ms", repr(p.latency_ms)]
+        if p.range_m is not None:
+            argv += ["--range", str(p.range_m)]
+        if self.m.algorithm not in FAULT_TOLERANT:
+            argv.append("--forget-silent")
+        if p.look == "own-clock":
+            u = np.random.default_rng(s.seed).uniform(-1.0, 1.0, size=self.m.vehicles.count)
+            argv += ["--look-rate", repr(s.rate_hz * (1.0 + s.rate_spread * float(u[i]))),
+                     "--look-jitter", repr(s.jitter), "--seed", str(s.seed * 1000 + i)]
+        return argv
 
     async def _ask(self, op: str, **fields: Any) -> dict[str, Any]:
         """One control request, given up on a stop signal or the simulator's death."""

@@ -30,10 +30,13 @@ from flock_mav.protocol.frames import thesis_to_ned
 from flock_mav.protocol.geodesy import GeoPoint
 from flock_mav.protocol.identity import UNIQUE_SYSIDS
 from sim_vehicle.config import (
+    LOOK_TRIGGERS,
+    PERCEPTION_SOURCES,
     VehicleSpec,
     check_altitude,
     check_homes,
     check_k,
+    check_perception,
     check_rate,
     check_sensing,
     check_share,
@@ -111,6 +114,38 @@ class Sensing:
 
 
 @dataclass(frozen=True)
+class Perception:
+    """How agents see their neighbours (`[perception]`).
+
+    `source = "sensor"` (default): the simulator's neighbour sensor (`[sensing]`), a FLOCK_SNAPSHOT
+    at each Look of the schedule, as the thesis's robot model states it. `source = "telemetry"`: the
+    swarm radio carries each vehicle's GLOBAL_POSITION_INT to every other vehicle within `range_m`
+    (None: all) at `rate_hz`, `latency_ms` late, each copy lost with probability `loss`; each agent
+    keeps the latest fix per system id (`flock_mav/agent/neighbours.py`). `look = "scheduler"`: the
+    schedule's Looks arrive as a position-free FLOCK_LOOK (the k-bound kept); `look = "own-clock"`:
+    each agent Looks at the `free` schedule's rate_hz (spread, jitter) on its vehicle's clock.
+    A neighbour unheard for `silence_s` is silent: it stays in the snapshot at its last fix (the
+    crash model), and a Look waits for news from every other neighbour up to then (docs/thesis-notes.md).
+    `dialect = false`: the simulator sends no FLOCK_* message to the agents (a stock autopilot);
+    needs own-clock Looks.
+    """
+
+    source: str = "sensor"
+    look: str = "scheduler"
+    rate_hz: float = 10.0
+    latency_ms: float = 0.0
+    loss: float = 0.0
+    range_m: float | None = None
+    silence_s: float = 1.0
+    dialect: bool = True
+
+    @property
+    def telemetry(self) -> bool:
+        """Whether agents see through the swarm radio."""
+        return self.source == "telemetry"
+
+
+@dataclass(frozen=True)
 class LeaderPath:
     """Where the leader wants to go: waypoints (east/north m), a constant heading, or a rotation."""
 
@@ -165,6 +200,7 @@ class Mission:
     schedule: Schedule
     leader: LeaderPath
     sensing: Sensing = field(default_factory=Sensing)
+    perception: Perception = field(default_factory=Perception)
     obstacles: tuple[Obstacle, ...] = ()
     faults: tuple[Fault, ...] = ()
     criteria: Criteria = field(default_factory=Criteria)
@@ -221,6 +257,15 @@ def parse_mission(raw: dict[str, Any], file: str = "<mission>") -> Mission:
     sensing = Sensing(range_m=se.number("range_m", None), noise_m=se.number("noise_m", 0.0))
     se.done()
 
+    pe = top.table_of("perception")
+    perception = Perception(
+        source=pe.choice("source", PERCEPTION_SOURCES, "sensor"), look=pe.choice("look", LOOK_TRIGGERS, "scheduler"),
+        rate_hz=pe.number("rate_hz", 10.0), latency_ms=pe.number("latency_ms", 0.0), loss=pe.number("loss", 0.0),
+        range_m=pe.number("range_m", None), silence_s=pe.number("silence_s", 1.0),
+        dialect=pe.get("dialect", bool, True),
+    )
+    pe.done()
+
     lp = top.table_of("leader")
     leader = LeaderPath(
         waypoints=lp.points("waypoints"), heading_deg=lp.number("heading_deg", None),
@@ -250,7 +295,8 @@ def parse_mission(raw: dict[str, Any], file: str = "<mission>") -> Mission:
 
     mission = Mission(name=name, source=file, duration_s=duration_s, origin=origin, vehicles=vehicles,
                       algorithm=alg_name, params=None, schedule=schedule, leader=leader, sensing=sensing,
-                      obstacles=obstacles, faults=faults, criteria=criteria, description=description, raw=raw)
+                      perception=perception, obstacles=obstacles, faults=faults, criteria=criteria,
+                      description=description, raw=raw)
     validate_mission(mission)
     return dataclasses.replace(mission, params=_params(mission, alg, p))
 
@@ -315,12 +361,40 @@ def validate_mission(m: Mission) -> None:
         check_sensing("sensing.range_m", math.inf if m.sensing.range_m is None else m.sensing.range_m,
                       "sensing.noise_m", m.sensing.noise_m)
         check_altitude("vehicles.altitude_m", m.vehicles.altitude_m)
+        p = m.perception
+        check_perception("perception", p.source, p.look, p.rate_hz, p.latency_ms, p.loss,
+                         math.inf if p.range_m is None else p.range_m)
+    _check_perception(m)
     with _as_mission_error(file, "vehicles."):
         starts = m.vehicles.positions()  # a random layout that cannot be placed: ParameterError("layout")
     start_field = (lambda i: f"vehicles.start[{i}]") if m.vehicles.start else (lambda i: "vehicles.spacing_m")
     with _as_mission_error(file):
         check_starts(starts, m.obstacles, VehicleSpec().radius_m, start_field, lambda k: f"obstacles[{k}]")
         check_homes(origin, thesis_to_ned(starts), start_field)
+
+
+def _check_perception(m: Mission) -> None:
+    """The rules between `[perception]` and the rest of the mission."""
+    p, file = m.perception, m.source
+    if not p.telemetry:
+        for name, value, default in (("look", p.look, "scheduler"), ("dialect", p.dialect, True)):
+            if value != default:
+                raise MissionError(file, f"perception.{name}", 'applies to source = "telemetry" only')
+        return
+    gap_s = 1.0 / p.rate_hz + p.latency_ms / 1000.0
+    if not (math.isfinite(p.silence_s) and p.silence_s >= 2 * gap_s):
+        raise MissionError(file, "perception.silence_s", f"must be at least twice a fix's period plus latency "
+                           f"({2 * gap_s:g} s), or correct vehicles fall silent between fixes (got {p.silence_s:g})")
+    if p.look == "own-clock" and m.schedule.kind != "free":
+        raise MissionError(file, "perception.look", 'own-clock Looks take the rates of schedule kind = "free" '
+                           f"(got kind = {m.schedule.kind!r}); the simulator's schedules need look = \"scheduler\"")
+    if not p.dialect and p.look != "own-clock":
+        raise MissionError(file, "perception.dialect", 'false needs look = "own-clock" (FLOCK_LOOK is our dialect)')
+    if not p.dialect and any(f.kind == "corrupt" for f in m.faults):
+        raise MissionError(file, "perception.dialect", "false leaves no way to send corrupt faults (FLOCK_AGENT_FAULT)")
+    if m.sensing.noise_m > 0 or m.sensing.range_m is not None:
+        raise MissionError(file, "sensing", "is the simulator's sensor; with telemetry, the radio's range is "
+                           "perception.range_m (fixes carry no sensor noise)")
 
 
 _OVERRIDES = {"speedup": ("schedule", "speedup", "--speedup"), "lockstep": ("schedule", "lockstep", "--lockstep"),

@@ -56,6 +56,11 @@ def world_document(m: Mission, seed: int | None = None) -> dict[str, Any]:
                     "range_m": "inf" if m.sensing.range_m is None else m.sensing.range_m},
         "obstacles": obstacles,
     }
+    p = m.perception
+    if p.telemetry:
+        doc["perception"] = {"source": p.source, "look": p.look, "rate_hz": p.rate_hz, "latency_ms": p.latency_ms,
+                             "loss": p.loss, "range_m": "inf" if p.range_m is None else p.range_m,
+                             "dialect": p.dialect}
     return doc
 
 

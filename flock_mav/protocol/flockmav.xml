@@ -22,7 +22,7 @@
         <description>The vehicle crashed: link-silent on both links, input ignored, body frozen in place.</description>
       </entry>
       <entry value="3" name="FLOCK_EVENT_ACTIVATION">
-        <description>A complete snapshot (snapshot_id) was delivered to the vehicle's companion link: one Look. value = number of robot points in it.</description>
+        <description>A complete snapshot (snapshot_id) was delivered to the vehicle's companion link: one Look. value = number of robot points in it. With telemetry perception: a FLOCK_LOOK (snapshot_id = its look_id) was sent, value = 0.</description>
       </entry>
       <entry value="4" name="FLOCK_EVENT_STRAGGLER">
         <description>No setpoint answered activation snapshot_id within the answer timeout; value = seconds waited (wall seconds in lockstep, sim seconds otherwise).</description>
@@ -78,6 +78,11 @@
       <field type="float[18]" name="x" units="m">Entries' north.</field>
       <field type="float[18]" name="y" units="m">Entries' east.</field>
       <field type="float[18]" name="z" units="m">Entries' down.</field>
+    </message>
+    <message id="52101" name="FLOCK_LOOK">
+      <description>Look now: the simulator's scheduler activates the onboard agent of a vehicle whose perception is the swarm's own telemetry. It carries no position; the agent builds its snapshot from the fixes it has heard. The setpoint that answers it carries its time_boot_ms, as for FLOCK_SNAPSHOT; a resent copy has the same look_id.</description>
+      <field type="uint32_t" name="time_boot_ms" units="ms">Sim time of the activation.</field>
+      <field type="uint32_t" name="look_id">Increasing per vehicle, from 1 (the activation's snapshot_id in FLOCK_EVENT).</field>
     </message>
     <message id="52110" name="FLOCK_EVENT">
       <description>A ground-truth event in the simulator's world tlog, sent from the vehicle's system id.</description>

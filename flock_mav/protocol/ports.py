@@ -1,7 +1,8 @@
 """UDP ports of a simulated fleet: ArduPilot's sim_vehicle.py convention, defined once.
 
 Vehicle i (0-based) has a ground-station link on P + 10 i and a companion (onboard agent) link on
-P + 10 i + 1, P = 14550 by default. The simulator's control interface is TCP on P + 2.
+P + 10 i + 1, P = 14550 by default, and with telemetry perception a swarm link (the swarm radio's
+fixes for its agent) on P + 10 i + 3. The simulator's control interface is TCP on P + 2.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ PORT_STRIDE = 10
 GROUND_OFFSET = 0
 COMPANION_OFFSET = 1
 CONTROL_OFFSET = 2
+SWARM_OFFSET = 3
 LOCALHOST = "127.0.0.1"
 
 
@@ -22,6 +24,11 @@ def ground_port(base_port: int, index: int) -> int:
 def companion_port(base_port: int, index: int) -> int:
     """UDP port of vehicle `index`'s companion (onboard agent) link."""
     return base_port + PORT_STRIDE * index + COMPANION_OFFSET
+
+
+def swarm_port(base_port: int, index: int) -> int:
+    """UDP port of vehicle `index`'s swarm link (telemetry perception)."""
+    return base_port + PORT_STRIDE * index + SWARM_OFFSET
 
 
 def control_port(base_port: int) -> int:

@@ -366,7 +366,7 @@ enums["FLOCK_EVENT_KIND"][1] = EnumEntry("FLOCK_EVENT_COLLISION", """Two vehicle
 FLOCK_EVENT_CRASH = 2
 enums["FLOCK_EVENT_KIND"][2] = EnumEntry("FLOCK_EVENT_CRASH", """The vehicle crashed: link-silent on both links, input ignored, body frozen in place.""")
 FLOCK_EVENT_ACTIVATION = 3
-enums["FLOCK_EVENT_KIND"][3] = EnumEntry("FLOCK_EVENT_ACTIVATION", """A complete snapshot (snapshot_id) was delivered to the vehicle's companion link: one Look. value = number of robot points in it.""")
+enums["FLOCK_EVENT_KIND"][3] = EnumEntry("FLOCK_EVENT_ACTIVATION", """A complete snapshot (snapshot_id) was delivered to the vehicle's companion link: one Look. value = number of robot points in it. With telemetry perception: a FLOCK_LOOK (snapshot_id = its look_id) was sent, value = 0.""")
 FLOCK_EVENT_STRAGGLER = 4
 enums["FLOCK_EVENT_KIND"][4] = EnumEntry("FLOCK_EVENT_STRAGGLER", """No setpoint answered activation snapshot_id within the answer timeout; value = seconds waited (wall seconds in lockstep, sim seconds otherwise).""")
 FLOCK_EVENT_ANSWER = 5
@@ -6361,6 +6361,7 @@ enums["MAV_COMPONENT"][251] = EnumEntry("MAV_COMPONENT_ENUM_END", """""")
 MAVLINK_MSG_ID_BAD_DATA = -1
 MAVLINK_MSG_ID_UNKNOWN = -2
 MAVLINK_MSG_ID_FLOCK_SNAPSHOT = 52100
+MAVLINK_MSG_ID_FLOCK_LOOK = 52101
 MAVLINK_MSG_ID_FLOCK_EVENT = 52110
 MAVLINK_MSG_ID_FLOCK_AGENT_BELIEF = 52120
 MAVLINK_MSG_ID_FLOCK_AGENT_SUSPECTED = 52121
@@ -6633,6 +6634,50 @@ class MAVLink_flock_snapshot_message(MAVLink_message):
 # Define name on the class for backwards compatibility (it is now msgname).
 # Done with setattr to hide the class variable from mypy.
 setattr(MAVLink_flock_snapshot_message, "name", mavlink_msg_deprecated_name_property())
+
+
+class MAVLink_flock_look_message(MAVLink_message):
+    """
+    Look now: the simulator's scheduler activates the onboard agent of
+    a vehicle whose perception is the swarm's own telemetry. It
+    carries no position; the agent builds its snapshot from the fixes
+    it has heard. The setpoint that answers it carries its
+    time_boot_ms, as for FLOCK_SNAPSHOT; a resent copy has the same
+    look_id.
+    """
+
+    id = MAVLINK_MSG_ID_FLOCK_LOOK
+    msgname = "FLOCK_LOOK"
+    fieldnames = ["time_boot_ms", "look_id"]
+    ordered_fieldnames = ["time_boot_ms", "look_id"]
+    fieldtypes = ["uint32_t", "uint32_t"]
+    fielddisplays_by_name: Dict[str, str] = {}
+    fieldenums_by_name: Dict[str, str] = {}
+    fieldunits_by_name: Dict[str, str] = {"time_boot_ms": "ms"}
+    native_format = bytearray(b"<II")
+    orders = [0, 1]
+    lengths = [1, 1]
+    array_lengths = [0, 0]
+    crc_extra = 95
+    unpacker = struct.Struct("<II")
+    instance_field = None
+    instance_offset = -1
+
+    def __init__(self, time_boot_ms: int, look_id: int):
+        MAVLink_message.__init__(self, MAVLink_flock_look_message.id, MAVLink_flock_look_message.msgname)
+        self._fieldnames = MAVLink_flock_look_message.fieldnames
+        self._instance_field = MAVLink_flock_look_message.instance_field
+        self._instance_offset = MAVLink_flock_look_message.instance_offset
+        self.time_boot_ms = time_boot_ms
+        self.look_id = look_id
+
+    def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_boot_ms, self.look_id), force_mavlink1=force_mavlink1)
+
+
+# Define name on the class for backwards compatibility (it is now msgname).
+# Done with setattr to hide the class variable from mypy.
+setattr(MAVLink_flock_look_message, "name", mavlink_msg_deprecated_name_property())
 
 
 class MAVLink_flock_event_message(MAVLink_message):
@@ -16902,6 +16947,7 @@ setattr(MAVLink_heartbeat_message, "name", mavlink_msg_deprecated_name_property(
 
 mavlink_map: Dict[int, Type[MAVLink_message]] = {
     MAVLINK_MSG_ID_FLOCK_SNAPSHOT: MAVLink_flock_snapshot_message,
+    MAVLINK_MSG_ID_FLOCK_LOOK: MAVLink_flock_look_message,
     MAVLINK_MSG_ID_FLOCK_EVENT: MAVLink_flock_event_message,
     MAVLINK_MSG_ID_FLOCK_AGENT_BELIEF: MAVLink_flock_agent_belief_message,
     MAVLINK_MSG_ID_FLOCK_AGENT_SUSPECTED: MAVLink_flock_agent_suspected_message,
@@ -17569,6 +17615,36 @@ class MAVLink(object):
 
         """
         self.send(self.flock_snapshot_encode(time_boot_ms, snapshot_id, own_x, own_y, own_z, robot_count, obstacle_count, part_index, part_count, count, x, y, z), force_mavlink1=force_mavlink1)
+
+    def flock_look_encode(self, time_boot_ms: int, look_id: int) -> MAVLink_flock_look_message:
+        """
+        Look now: the simulator's scheduler activates the onboard agent of a
+        vehicle whose perception is the swarm's own telemetry. It
+        carries no position; the agent builds its snapshot from the
+        fixes it has heard. The setpoint that answers it carries its
+        time_boot_ms, as for FLOCK_SNAPSHOT; a resent copy has the
+        same look_id.
+
+        time_boot_ms              : Sim time of the activation. [ms] (type:uint32_t)
+        look_id                   : Increasing per vehicle, from 1 (the activation's snapshot_id in FLOCK_EVENT). (type:uint32_t)
+
+        """
+        return MAVLink_flock_look_message(time_boot_ms, look_id)
+
+    def flock_look_send(self, time_boot_ms: int, look_id: int, force_mavlink1: bool = False) -> None:
+        """
+        Look now: the simulator's scheduler activates the onboard agent of a
+        vehicle whose perception is the swarm's own telemetry. It
+        carries no position; the agent builds its snapshot from the
+        fixes it has heard. The setpoint that answers it carries its
+        time_boot_ms, as for FLOCK_SNAPSHOT; a resent copy has the
+        same look_id.
+
+        time_boot_ms              : Sim time of the activation. [ms] (type:uint32_t)
+        look_id                   : Increasing per vehicle, from 1 (the activation's snapshot_id in FLOCK_EVENT). (type:uint32_t)
+
+        """
+        self.send(self.flock_look_encode(time_boot_ms, look_id), force_mavlink1=force_mavlink1)
 
     def flock_event_encode(self, time_boot_ms: int, snapshot_id: int, x: float, y: float, z: float, impulse: float, value: float, vehicle: int, other: int, obstacle: int, kind: int) -> MAVLink_flock_event_message:
         """

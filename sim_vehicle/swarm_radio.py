@@ -1,0 +1,113 @@
+"""The swarm radio: every vehicle broadcasts its position to every other vehicle within range.
+
+Telemetry perception (sim_vehicle/README.md, Perception). Each live vehicle sends a common-dialect
+GLOBAL_POSITION_INT from its own system id at `rate_hz` (each vehicle at its own phase, drawn from
+the simulator's generator). A broadcast goes to every other vehicle within `range_m` of the sender
+at that instant, each copy through the receiver's link: lost with probability `loss` (Lossy) and
+`latency_ms` late (Delayed), then out of the receiver's swarm endpoint (UDP, to whatever connected
+to it: the vehicle's onboard agent). Loss, latency and a crash are wrappers around these links
+(faults.py), as on the other links; a crashed vehicle's transmitter and receiver are Silenced.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from flock_mav.protocol import codec
+from flock_mav.protocol.identity import AUTOPILOT_COMPID
+from sim_vehicle.config import Perception
+from sim_vehicle.core import TELEMETRY
+from sim_vehicle.faults import Delayed, Lossy, Silenced
+from sim_vehicle.links import LinkPort, SinkEndpoint, UdpEndpoint
+from sim_vehicle.state import FleetState
+from sim_vehicle.telemetry import TelemetryBuilder
+
+FIX = codec.spec("GLOBAL_POSITION_INT")
+
+
+class Broadcast:
+    """The bottom of a transmitter's chain: hands each frame to the radio, which fans it out."""
+
+    def __init__(self, sender: int, fan_out: Callable[[int, bytes, int], None]) -> None:
+        self.sender = sender
+        self._fan_out = fan_out
+        self.sent = 0
+
+    def send(self, kind: int, frame: bytes, now_us: int) -> None:
+        self.sent += 1
+        self._fan_out(self.sender, frame, now_us)
+
+    def deliver(self, datagram: bytes, now_us: int) -> list[bytes]:
+        return []
+
+    def poll(self, now_us: int) -> list[bytes]:
+        return []
+
+    def open_for(self, kind: int) -> bool:
+        return True
+
+
+class SwarmRadio:
+    """Transmitters and receivers of every vehicle, and the broadcast timers."""
+
+    def __init__(self, perception: Perception, fleet: FleetState, sysids: np.ndarray, builder: TelemetryBuilder,
+                 endpoints: Sequence[UdpEndpoint | SinkEndpoint], rng: np.random.Generator,
+                 clock_us: Callable[[], int]) -> None:
+        n = fleet.n
+        self.p = perception
+        self.fleet = fleet
+        self.builder = builder
+        self.clock_us = clock_us
+        self.endpoints = list(endpoints)
+        self.tx = [LinkPort(Broadcast(i, self._fan_out), codec.Channel(int(sysids[i]), AUTOPILOT_COMPID), clock_us)
+                   for i in range(n)]
+        self.rx = [LinkPort(ep, codec.Channel(int(sysids[i]), AUTOPILOT_COMPID), clock_us)
+                   for i, ep in enumerate(self.endpoints)]
+        latency_us = round(perception.latency_ms * 1000)
+        for port in self.rx:
+            if latency_us > 0:
+                port.wrap(lambda inner: Delayed(inner, latency_us))
+            if perception.loss > 0:
+                port.wrap(lambda inner: Lossy(inner, perception.loss, rng))
+        self.period_us = max(1, round(1e6 / perception.rate_hz))
+        self.next_us = (rng.uniform(0.0, 1.0, size=n) * self.period_us).astype(np.int64)
+        self.broadcasts = 0
+        self.copies = 0
+        """Copies handed to receivers' links (before loss)."""
+
+    def _fan_out(self, sender: int, frame: bytes, now_us: int) -> None:
+        pos = self.fleet.pos_ne
+        d2 = ((pos - pos[sender]) ** 2).sum(axis=1)
+        r = self.p.range_m
+        to = np.flatnonzero(d2 <= r * r) if math.isfinite(r) else np.arange(len(pos))
+        for j in to.tolist():
+            if j != sender:
+                self.copies += 1
+                self.rx[j].top.send(TELEMETRY, frame, now_us)
+
+    def step(self, now_us: int) -> None:
+        """Broadcast the fixes due by now_us, and release delayed copies now due."""
+        due = np.flatnonzero(self.next_us <= now_us)
+        if len(due):
+            self.next_us[due] += self.period_us * np.maximum(1, (now_us - self.next_us[due]) // self.period_us + 1)
+            live = due[~self.fleet.crashed[due]]
+            if len(live):
+                payloads = codec.payloads(FIX, self.builder.build("GLOBAL_POSITION_INT", live, now_us))
+                for i, payload in zip(live.tolist(), payloads, strict=True):
+                    self.broadcasts += 1
+                    self.tx[i].send(TELEMETRY, FIX, payload)
+                    self.tx[i].flush()
+        for port in self.rx:
+            port.poll()
+
+    def crash(self, i: int) -> None:
+        """Vehicle i's radio dies with it: it neither sends nor hears."""
+        self.tx[i].wrap(Silenced)
+        self.rx[i].wrap(Silenced)
+
+    def ports_info(self) -> list[int]:
+        """The UDP port of each vehicle's swarm endpoint."""
+        return [ep.port for ep in self.endpoints]
