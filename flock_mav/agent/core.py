@@ -315,7 +315,9 @@ class AgentCore:
                     self._own_looks += 1
                     self._pending = (self._own_looks, self.sim_time_ms)
                     self._pending_since_s = now
-        news_after = self._pending_since_s + self.config.latency_s + OWN_CLOCK_STEP_S
+        # in whole milliseconds of the vehicle's clock, so that a fix exactly at the bound counts
+        wait_ms = round((self.config.latency_s + OWN_CLOCK_STEP_S) * 1000)
+        news_after = (round(self._pending_since_s * 1000) + wait_ms) / 1000
         if self._pending is None or not ready or not self.table.complete(now, news_after):
             return []
         look_id, look_ms = self._pending

@@ -1,0 +1,144 @@
+"""The agent core with telemetry perception, fed real frames: FLOCK_LOOK or its own clock, the
+neighbour table from swarm fixes, and the "no news" rule (docs/thesis-notes.md)."""
+
+import numpy as np
+import pytest
+
+from flock_mav import algorithms
+from flock_mav.agent.core import OWN_CLOCK_STEP_S, AgentConfig, AgentCore
+from flock_mav.protocol.dialect import mavlink, parser
+from flock_mav.protocol.geodesy import GeoPoint, TangentPlane
+from flock_mav.protocol.modes import CopterMode
+
+SYSID = 3
+HOME = GeoPoint(-35.363261, 149.165230, 584.0)
+
+
+def _frame(msg, sysid=SYSID, compid=1):
+    enc = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+    return parser().parse_buffer(msg.pack(enc))[0]
+
+
+def _vehicle(t_ms, north=0.0, east=0.0):
+    """What the vehicle sends: its HEARTBEAT (armed, GUIDED), HOME_POSITION, LOCAL_POSITION_NED."""
+    return [_frame(mavlink.MAVLink_heartbeat_message(2, 3, 128 | 1, int(CopterMode.GUIDED), 4, 3)),
+            _frame(mavlink.MAVLink_home_position_message(int(HOME.lat_deg * 1e7), int(HOME.lon_deg * 1e7),
+                                                         int(HOME.alt_m * 1000), 0, 0, 0, [1, 0, 0, 0], 0, 0, 0)),
+            _frame(mavlink.MAVLink_local_position_ned_message(t_ms, north, east, -10.0, 0, 0, 0))]
+
+
+def _fix(sysid, t_ms, north, east):
+    lat, lon, _ = TangentPlane(HOME).to_global(north, east)
+    return _frame(mavlink.MAVLink_global_position_int_message(t_ms, int(round(lat * 1e7)), int(round(lon * 1e7)),
+                                                               594000, 10000, 0, 0, 0, 0), sysid=sysid)
+
+
+def _look(look_id, t_ms):
+    return _frame(mavlink.MAVLink_flock_look_message(t_ms, look_id))
+
+
+class _Recorder:
+    name = "recorder"
+    oblivious = True
+
+    @staticmethod
+    def Params():
+        return None
+
+    def __init__(self):
+        self.seen = []
+
+    def check(self, *a):
+        pass
+
+    def step(self, snapshot, memory, params):
+        from flock_mav.algorithms.base import StepResult
+
+        self.seen.append(snapshot)
+        return StepResult(snapshot.own + [0.5, 0.0], memory, None)
+
+
+def _core(alg=None, **cfg):
+    alg = alg or _Recorder()
+    core = AgentCore(alg, None, AgentConfig(altitude_m=10.0, sysid=SYSID, perception="telemetry", **cfg))
+    return core, alg
+
+
+def _feed(core, msgs):
+    out = []
+    for m in msgs:
+        out.extend(core.receive(m, 0.0))
+    return [o for o in out if o.name not in ("HEARTBEAT", "COMMAND_LONG")]
+
+
+def test_a_look_waits_for_news_of_every_neighbour_then_steps_on_the_fixes_in_the_thesis_frame():
+    core, rec = _core(latency_s=0.1)
+    _feed(core, _vehicle(1000, north=1.0, east=2.0))
+    core.receive_swarm(_fix(5, 900, 10.0, 0.0))
+    core.receive_swarm(_fix(7, 900, 0.0, 10.0))
+    assert _feed(core, [_look(1, 1000)]) == []  # fixes from before the Look: no news yet
+    _feed(core, _vehicle(1100, north=1.0, east=2.0)[2:])
+    assert core.receive_swarm(_fix(5, 1000, 10.0, 0.0)) == []  # received 0.1 s after: too soon
+    _feed(core, _vehicle(1000 + round(1000 * (0.1 + OWN_CLOCK_STEP_S)), north=1.0, east=2.0)[2:])
+    assert core.receive_swarm(_fix(5, 1100, 10.0, 0.0)) == []  # 7 has no news yet
+    out = core.receive_swarm(_fix(7, 1100, 0.0, 10.0))
+    assert [o.name for o in out][:2] == ["SET_POSITION_TARGET_LOCAL_NED", "FLOCK_AGENT_BELIEF"]
+    assert out[0].fields["time_boot_ms"] == 1000  # answers the Look it was asked for
+    assert (out[0].fields["x"], out[0].fields["y"]) == pytest.approx((1.0, 2.5))
+    snap = rec.seen[0]
+    assert np.allclose(snap.own, [2.0, 1.0])
+    assert np.allclose(snap.points, [[0.0, 10.0], [2.0, 1.0], [10.0, 0.0]], atol=1e-2)  # sorted, no sysids
+    assert core.tstats.looks == 1 and core.tstats.looks_waited == 1
+
+
+def test_a_resent_look_gets_the_same_answer_and_a_pending_one_is_not_restarted():
+    core, rec = _core()
+    _feed(core, _vehicle(1000))
+    core.receive_swarm(_fix(5, 1000, 10.0, 0.0))
+    assert _feed(core, [_look(1, 1000)]) == []
+    _feed(core, _vehicle(1000 + round(1000 * OWN_CLOCK_STEP_S))[2:])
+    out = core.receive_swarm(_fix(5, 1100, 10.0, 0.0))
+    assert out and core.stats.activations == 1
+    again = _feed(core, [_look(1, 1000)])
+    assert again == out and core.stats.answers_repeated == 1 and core.stats.activations == 1
+    _feed(core, [_look(2, 2000)])
+    _feed(core, [_look(2, 2000)])  # a resent copy while it waits: still the same Look
+    assert core._pending == (2, 2000)
+
+
+def test_a_silent_neighbour_holds_a_look_back_at_most_silence_s_and_stays_motionless():
+    core, rec = _core(silence_s=0.5)
+    _feed(core, _vehicle(1000))
+    core.receive_swarm(_fix(5, 1000, 10.0, 0.0))
+    _feed(core, [_look(1, 1000)])
+    _feed(core, _vehicle(1400)[2:])
+    assert rec.seen == []
+    out = _feed(core, _vehicle(1500)[2:])  # 5 unheard for 0.5 s: silent, kept at its last fix
+    assert out and len(rec.seen) == 1 and core.tstats.silent_seen == 1
+    assert np.allclose(rec.seen[0].points[1], [0.0, 10.0], atol=1e-2)
+
+
+def test_own_clock_looks_at_its_rate_of_vehicle_time_with_no_message_of_our_dialect():
+    core, rec = _core(look="own-clock", look_rate_hz=2.0)
+    t = 1000
+    for _ in range(40):  # 2 s of vehicle time at 20 Hz
+        _feed(core, _vehicle(t)[2:] if t > 1000 else _vehicle(t))
+        core.receive_swarm(_fix(5, t, 10.0, 0.0))
+        t += 50
+    assert 3 <= core.stats.activations <= 4
+    assert core.sysid == SYSID and core.stats.snapshots_completed == 0
+
+
+def test_sensor_perception_ignores_look_messages_and_swarm_fixes():
+    alg = algorithms.get("move-right")
+    core = AgentCore(alg, alg.Params(), AgentConfig(altitude_m=10.0, sysid=SYSID))
+    _feed(core, _vehicle(1000))
+    assert _feed(core, [_look(1, 1000)]) == [] and core.receive_swarm(_fix(5, 1000, 1.0, 1.0)) == []
+    assert core.stats.activations == 0
+
+
+def test_telemetry_asks_its_vehicle_for_local_position_ned_at_20_hz_once():
+    core, _ = _core()
+    cmds = [o for m in _vehicle(1000) for o in core.receive(m, 0.0) if o.name == "COMMAND_LONG"]
+    assert len(cmds) == 1 and cmds[0].fields["command"] == 511
+    assert cmds[0].fields["param1"] == 32 and cmds[0].fields["param2"] == pytest.approx(50_000)
