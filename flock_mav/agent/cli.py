@@ -41,6 +41,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--forget-silent", action="store_true", help="drop silent neighbours instead of keeping them")
     p.add_argument("--range", type=float, default=math.inf, help="with telemetry: only neighbours within this (m)")
     p.add_argument("--seed", type=int, default=0, help="seed of the own-clock jitter")
+    p.add_argument("--obstacles-json", default="[]", help="with telemetry: the obstacle map, a JSON list of "
+                   '{"type": "disc", "lat_deg", "lon_deg", "radius_m"} or {"type": "polygon", "vertices_latlon"}')
     p.add_argument("--log", help="append JSON Lines status records to this file")
     p.add_argument("--duration", type=float, help="stop after this many wall seconds")
 
@@ -91,12 +93,30 @@ def build_core(args: argparse.Namespace) -> AgentCore:
         raise ParameterError("--latency-ms", "must be within [0, 10000] ms", args.latency_ms)
     if not args.range > 0:
         raise ParameterError("--range", "must be > 0 (inf: unlimited)", args.range)
+    obstacles = _obstacles(args.obstacles_json)
     config = AgentConfig(altitude_m=args.altitude, path_latlon=parse_path(args.path), sysid=args.sysid,
                          perception=args.perception, look=args.look, look_rate_hz=args.look_rate,
                          look_jitter=args.look_jitter, silence_s=args.silence,
                          latency_s=args.latency_ms / 1000.0, keep_silent=not args.forget_silent,
-                         range_m=args.range, seed=args.seed)
+                         range_m=args.range, seed=args.seed, obstacles_latlon=obstacles)
     return AgentCore(alg, params, config)
+
+
+def _obstacles(text: str) -> tuple[dict[str, object], ...]:
+    """--obstacles-json as a tuple of obstacle tables, each checked by placing it about its own first point."""
+    from flock_mav.agent.core import place_obstacle
+    from flock_mav.protocol.geodesy import GeoPoint, TangentPlane
+
+    try:
+        items = json.loads(text)
+        if not isinstance(items, list):
+            raise TypeError("not a list")
+        for o in items:
+            first = o["vertices_latlon"][0] if o.get("type") == "polygon" else (o["lat_deg"], o["lon_deg"])
+            place_obstacle(o, TangentPlane(GeoPoint(float(first[0]), float(first[1]), 0.0)))
+    except (ValueError, TypeError, KeyError, IndexError, ParameterError) as exc:
+        raise ParameterError("--obstacles-json", f"not an obstacle list: {exc}") from None
+    return tuple(items)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -23,6 +23,7 @@ from flock_mav.agent.neighbours import DEFAULT_SILENCE_S, NeighbourTable
 from flock_mav.algorithms.base import Algorithm, Report, Snapshot
 from flock_mav.geometry import canonical_order
 from flock_mav.memory_corruption import corrupt_memory
+from flock_mav.obstacles import ConvexPolygon, Disc, Obstacle
 from flock_mav.protocol.frames import ned_to_thesis, thesis_to_ned
 from flock_mav.protocol.geodesy import GeoPoint, TangentPlane
 from flock_mav.protocol.identity import AUTOPILOT_COMPID
@@ -99,6 +100,10 @@ class AgentConfig:
     keep_silent: bool = True
     range_m: float = math.inf
     seed: int = 0
+    obstacles_latlon: tuple[dict[str, Any], ...] = ()
+    """telemetry: the obstacle map (a real companion's known map), each {"type": "disc", "lat_deg",
+    "lon_deg", "radius_m"} or {"type": "polygon", "vertices_latlon": [[lat, lon], ...]}; at a Look the
+    nearest point of each within range_m is in the snapshot, as the simulator's sensor gives it."""
 
 
 @dataclass
@@ -172,6 +177,8 @@ class AgentCore:
         self.altitude_m: float | None = None
         self.home: GeoPoint | None = None
         self.path_xy = np.zeros((0, 2))
+        self.obstacles: list[Obstacle] = []
+        """The obstacle map in the thesis frame (telemetry), placed once the home is known."""
         self.sim_time_ms = 0
         self.last_heard_s: float | None = None
         self.link_up = False
@@ -339,12 +346,18 @@ class AgentCore:
             st.fix_age_s_max = max(st.fix_age_s_max, float(seen.ages_s[live].max()))
             st.fix_lag_ms_max = max(st.fix_lag_ms_max, float(seen.fix_lags_ms[live].max()))
         st.silent_seen += seen.silent
-        snapshot = Snapshot(seen.points, seen.own, np.zeros((0, 2)), self.path_xy)
+        snapshot = Snapshot(seen.points, seen.own, self._obstacle_points(seen.own), self.path_xy)
         self.notes.append({"event": "look", "look_id": look_id, "waited_s": round(waited, 3),
                            "neighbours": len(seen.ages_s), "silent": seen.silent,
                            "age_s_max": round(float(seen.ages_s[live].max()), 3) if live.any() else None,
                            "lag_ms_max": float(seen.fix_lags_ms[live].max()) if live.any() else None})
         return self._step(snapshot, look_id, look_ms)
+
+    def _obstacle_points(self, own: np.ndarray) -> np.ndarray:
+        """The nearest point of each mapped obstacle within range_m of `own` (thesis frame)."""
+        pts = [q for q in (o.nearest_point(own) for o in self.obstacles)
+               if math.hypot(*(q - own)) <= self.config.range_m]
+        return np.asarray(pts, dtype=np.float64).reshape(-1, 2)
 
     def _look_period_ms(self) -> int:
         c = self.config
@@ -373,6 +386,7 @@ class AgentCore:
     def _set_home(self, lat: float, lon: float, alt: float) -> None:
         self.home = GeoPoint(lat, lon, alt)
         self.table.set_home(self.home)
+        self.obstacles = [place_obstacle(o, TangentPlane(self.home)) for o in self.config.obstacles_latlon]
         if self.config.path_latlon:
             plane = TangentPlane(self.home)
             lat_a = np.array([p[0] for p in self.config.path_latlon])
@@ -491,6 +505,20 @@ class AgentCore:
                                                           "part_index": i, "part_count": parts,
                                                           "count": len(chunk)}))
         return out
+
+
+def place_obstacle(spec: dict[str, Any], plane: TangentPlane) -> Obstacle:
+    """A mapped obstacle (lat/lon) in the thesis frame about `plane`'s origin."""
+    def xy(lat: float, lon: float) -> tuple[float, float]:
+        north, east, _ = plane.to_local(lat, lon)
+        x, y = ned_to_thesis(np.array([north, east]))
+        return float(x), float(y)
+
+    if spec.get("type") == "disc":
+        return Disc(xy(float(spec["lat_deg"]), float(spec["lon_deg"])), float(spec["radius_m"]))
+    if spec.get("type") == "polygon":
+        return ConvexPolygon(tuple(xy(float(la), float(lo)) for la, lo in spec["vertices_latlon"]))
+    raise ValueError(f"obstacle type must be disc or polygon: {spec!r}")
 
 
 def memory_digest(memory: Any) -> int:

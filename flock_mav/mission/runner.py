@@ -29,7 +29,7 @@ from flock_mav.mission.gcs import GroundStation
 from flock_mav.mission.interrupts import SignalLog
 from flock_mav.mission.processes import Child, Supervisor
 from flock_mav.mission.spec import Fault, Mission, load_mission, with_overrides
-from flock_mav.mission.world import path_latlon, world_document, write_toml
+from flock_mav.mission.world import obstacles_latlon, path_latlon, world_document, write_toml
 
 FAULT_TOLERANT = ("ft", "fr", "fr-mc")
 """Algorithms that detect crashes by stillness: with telemetry they keep silent neighbours (the crash model)."""
@@ -193,6 +193,8 @@ class MissionRunner:
             argv += ["--range", str(p.range_m)]
         if self.m.algorithm not in FAULT_TOLERANT:
             argv.append("--forget-silent")
+        if self.m.obstacles:
+            argv.append("--obstacles-json=" + json.dumps(obstacles_latlon(self.m)))
         if p.look == "own-clock":
             u = np.random.default_rng(s.seed).uniform(-1.0, 1.0, size=self.m.vehicles.count)
             argv += ["--look-rate", repr(s.rate_hz * (1.0 + s.rate_spread * float(u[i]))),

@@ -33,6 +33,26 @@ def path_latlon(m: Mission) -> list[tuple[float, float]]:
     return list(zip(np.atleast_1d(lat).tolist(), np.atleast_1d(lon).tolist(), strict=True))
 
 
+def obstacles_latlon(m: Mission) -> list[dict[str, Any]]:
+    """The mission's obstacles as a map in latitude/longitude, for agents with telemetry perception
+    (each places it in its own frame, as it does the leader path)."""
+    plane = TangentPlane(GeoPoint(m.origin.lat_deg, m.origin.lon_deg, m.origin.alt_m))
+
+    def latlon(xy: Any) -> list[float]:
+        n, e = thesis_to_ned(np.asarray(xy, dtype=np.float64))
+        lat, lon, _ = plane.to_global(float(n), float(e), 0.0)
+        return [lat, lon]
+
+    out: list[dict[str, Any]] = []
+    for ob in m.obstacles:
+        if isinstance(ob, Disc):
+            lat, lon = latlon(ob.center)
+            out.append({"type": "disc", "lat_deg": lat, "lon_deg": lon, "radius_m": ob.radius_m})
+        elif isinstance(ob, ConvexPolygon):
+            out.append({"type": "polygon", "vertices_latlon": [latlon(v) for v in ob.vertices]})
+    return out
+
+
 def world_document(m: Mission, seed: int | None = None) -> dict[str, Any]:
     """The world file's content for mission `m`."""
     starts = thesis_to_ned(start_positions(m))
