@@ -142,3 +142,37 @@ def test_telemetry_asks_its_vehicle_for_local_position_ned_at_20_hz_once():
     cmds = [o for m in _vehicle(1000) for o in core.receive(m, 0.0) if o.name == "COMMAND_LONG"]
     assert len(cmds) == 1 and cmds[0].fields["command"] == 511
     assert cmds[0].fields["param1"] == 32 and cmds[0].fields["param2"] == pytest.approx(50_000)
+
+
+def test_the_obstacle_map_gives_the_nearest_point_of_each_obstacle_within_range():
+    plane = TangentPlane(HOME)
+    lat, lon, _ = plane.to_global(0.0, 8.0)  # a disc 8 m east of home, radius 3 m
+    far_lat, far_lon, _ = plane.to_global(50.0, 0.0)
+    obstacles = ({"type": "disc", "lat_deg": lat, "lon_deg": lon, "radius_m": 3.0},
+                 {"type": "disc", "lat_deg": far_lat, "lon_deg": far_lon, "radius_m": 1.0})
+    core, rec = _core(range_m=10.0, obstacles_latlon=obstacles)
+    _feed(core, _vehicle(1000))
+    _feed(core, [_look(1, 1000)])
+    assert len(rec.seen) == 1
+    assert np.allclose(rec.seen[0].obstacle_points, [[5.0, 0.0]], atol=1e-3)  # (x east 5, y north 0); the far one is out
+
+
+def test_the_agent_command_line_checks_telemetry_options_before_anything_opens():
+    import argparse
+
+    from flock_mav.agent.cli import add_arguments, build_core
+    from flock_mav.errors import ParameterError
+
+    p = argparse.ArgumentParser()
+    add_arguments(p)
+    base = ["--connect", "udpout:127.0.0.1:1", "--algorithm", "ft", "--altitude", "10"]
+    tel = ["--perception", "telemetry", "--swarm", "x"]
+    for extra, name in ((["--perception", "telemetry"], "--swarm"), (["--swarm", "udpin:0.0.0.0:1"], "--swarm"),
+                        ([*tel, "--look", "own-clock"], "--look-rate"), ([*tel, "--silence", "0"], "--silence"),
+                        ([*tel, "--obstacles-json", "[{}]"], "--obstacles-json")):
+        with pytest.raises(ParameterError) as exc:
+            build_core(p.parse_args(base + extra))
+        assert exc.value.parameter == name
+    core = build_core(p.parse_args(base + ["--perception", "telemetry", "--swarm", "udpin:0.0.0.0:1",
+                                           "--look", "own-clock", "--look-rate", "5", "--latency-ms", "100"]))
+    assert core.telemetry and core.config.look_rate_hz == 5.0 and core.config.latency_s == 0.1

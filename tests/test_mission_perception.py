@@ -1,0 +1,93 @@
+"""The `[perception]` mission table: validation naming the mission's field, the world file the
+simulator gets, and each agent's command line."""
+
+import json
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from flock_mav.mission.runner import MissionRunner
+from flock_mav.mission.spec import MissionError, load_mission
+from flock_mav.mission.world import obstacles_latlon, world_document, write_toml
+from sim_vehicle.config import load_world
+
+MISSIONS = Path(__file__).resolve().parent.parent / "missions"
+
+
+def _variant(tmp_path, old, new, name="ft-telemetry.toml"):
+    text = (MISSIONS / name).read_text()
+    assert old in text
+    p = tmp_path / "m.toml"
+    p.write_text(text.replace(old, new))
+    return p
+
+
+@pytest.mark.parametrize(("old", "new", "field"), [
+    ('source = "telemetry"', 'source = "radar"', "perception.source"),
+    ('look = "scheduler"', 'look = "later"', "perception.look"),
+    ("loss = 0.1", "loss = 1.0", "perception.loss"),
+    ("latency_ms = 100.0", "latency_ms = -5.0", "perception.latency_ms"),
+    ("rate_hz = 10.0", "rate_hz = 0.0", "perception.rate_hz"),
+    ("rate_hz = 10.0", "rate_hz = 10.0\nrange_m = 0.0", "perception.range_m"),
+    ("rate_hz = 10.0", "rate_hz = 10.0\nsilence_s = 0.2", "perception.silence_s"),
+    ('look = "scheduler"', 'look = "own-clock"', "perception.look"),  # async schedule: needs the scheduler
+    ('look = "scheduler"', 'look = "scheduler"\ndialect = false', "perception.dialect"),
+    ('look = "scheduler"', 'look = "scheduler"\ncolour = "red"', "perception.colour"),
+    ("[perception]", "[sensing]\nnoise_m = 0.02\n\n[perception]", "sensing"),
+])
+def test_perception_rules_name_the_missions_field(tmp_path, old, new, field):
+    with pytest.raises(MissionError) as exc:
+        load_mission(_variant(tmp_path, old, new))
+    assert exc.value.field == field, str(exc.value)
+
+
+def test_sensor_perception_refuses_telemetry_only_fields(tmp_path):
+    text = (MISSIONS / "ft-async-crash.toml").read_text() + '\n[perception]\nlook = "own-clock"\n'
+    p = tmp_path / "m.toml"
+    p.write_text(text)
+    with pytest.raises(MissionError, match="perception.look"):
+        load_mission(p)
+    assert load_mission(MISSIONS / "ft-async-crash.toml").perception.source == "sensor"
+
+
+def test_the_world_file_carries_the_radio_and_the_simulator_reads_it_back(tmp_path):
+    m = load_mission(MISSIONS / "ft-telemetry.toml")
+    doc = world_document(m)
+    assert doc["perception"] == {"source": "telemetry", "look": "scheduler", "rate_hz": 10.0, "latency_ms": 100.0,
+                                 "loss": 0.1, "range_m": "inf", "dialect": True}
+    write_toml(doc, tmp_path / "world.toml")
+    cfg = load_world(tmp_path / "world.toml")
+    assert cfg.perception.telemetry and cfg.perception.loss == 0.1 and cfg.perception.latency_ms == 100.0
+    assert "perception" not in world_document(load_mission(MISSIONS / "ft-async-crash.toml"))
+
+
+def test_each_agent_gets_its_swarm_port_look_trigger_latency_and_silence(tmp_path):
+    m = load_mission(MISSIONS / "ft-telemetry.toml")
+    argv = MissionRunner(m, tmp_path)._perception_args(3, {"swarm_port": 40123})
+    assert argv[:4] == ["--perception", "telemetry", "--swarm", "udpout:127.0.0.1:40123"]
+    assert argv[argv.index("--look") + 1] == "scheduler" and argv[argv.index("--latency-ms") + 1] == "100.0"
+    assert "--forget-silent" not in argv  # F_T keeps a silent vehicle where it was last heard
+    assert MissionRunner(load_mission(MISSIONS / "ft-async-crash.toml"), tmp_path)._perception_args(0, {}) == []
+
+
+def test_own_clock_agents_get_the_free_schedules_own_rates(tmp_path):
+    p = _variant(tmp_path, 'kind = "async"', 'kind = "free"\nrate_spread = 0.3')
+    p.write_text(p.read_text().replace('look = "scheduler"', 'look = "own-clock"'))
+    m = load_mission(p)
+    runner = MissionRunner(m, tmp_path)
+    rates = [float((a := runner._perception_args(i, {"swarm_port": 1}))[a.index("--look-rate") + 1])
+             for i in range(7)]
+    assert all(5.0 * 0.7 <= r <= 5.0 * 1.3 for r in rates) and len(set(rates)) == 7
+    assert rates == [float((a := runner._perception_args(i, {"swarm_port": 1}))[a.index("--look-rate") + 1])
+                     for i in range(7)]  # from the mission's seed: the same every time
+
+
+def test_adaptive_agents_get_the_obstacle_map_in_latlon_and_forget_silent_neighbours(tmp_path):
+    m = load_mission(MISSIONS / "adaptive-telemetry.toml")
+    argv = MissionRunner(m, tmp_path)._perception_args(0, {"swarm_port": 1})
+    assert "--forget-silent" in argv and argv[argv.index("--range") + 1] == "10.0"
+    obstacles = json.loads(next(a for a in argv if a.startswith("--obstacles-json=")).split("=", 1)[1])
+    assert obstacles == obstacles_latlon(m) and [o["radius_m"] for o in obstacles] == [7.5, 5.0, 2.5]
+    assert obstacles[0]["lat_deg"] > m.origin.lat_deg and obstacles[0]["lon_deg"] > m.origin.lon_deg  # NE of it
+    assert tomllib.loads((MISSIONS / "adaptive-telemetry.toml").read_text())["perception"]["silence_s"] == 0.5
