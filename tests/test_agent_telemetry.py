@@ -154,7 +154,7 @@ def test_the_obstacle_map_gives_the_nearest_point_of_each_obstacle_within_range(
     _feed(core, _vehicle(1000))
     _feed(core, [_look(1, 1000)])
     assert len(rec.seen) == 1
-    assert np.allclose(rec.seen[0].obstacle_points, [[5.0, 0.0]], atol=1e-3)  # (x east 5, y north 0); the far one is out
+    assert np.allclose(rec.seen[0].obstacle_points, [[5.0, 0.0]], atol=1e-3)  # x east 5; the far one is out
 
 
 def test_the_agent_command_line_checks_telemetry_options_before_anything_opens():
@@ -176,3 +176,19 @@ def test_the_agent_command_line_checks_telemetry_options_before_anything_opens()
     core = build_core(p.parse_args(base + ["--perception", "telemetry", "--swarm", "udpin:0.0.0.0:1",
                                            "--look", "own-clock", "--look-rate", "5", "--latency-ms", "100"]))
     assert core.telemetry and core.config.look_rate_hz == 5.0 and core.config.latency_s == 0.1
+
+
+def test_neighbours_local_position_ned_counts_as_a_fix_only_with_a_shared_origin():
+    plane = TangentPlane(HOME)
+    shared_lat, shared_lon, _ = plane.to_global(-20.0, 0.0)  # the common origin, 20 m south of our home
+    local = _frame(mavlink.MAVLink_local_position_ned_message(1000, 30.0, 4.0, -10.0, 0, 0, 0), sysid=5)
+    for origin, seen in ((None, 1), (GeoPoint(shared_lat, shared_lon, 584.0), 2)):
+        core, rec = _core(shared_origin=origin)
+        _feed(core, _vehicle(1000))
+        core.receive_swarm(_fix(7, 1000, -5.0, 0.0))
+        _feed(core, [_look(1, 1000)])
+        _feed(core, _vehicle(1050)[2:])
+        core.receive_swarm(local)
+        core.receive_swarm(_fix(7, 1050, -5.0, 0.0))
+        assert len(rec.seen[0].points) == seen + 1
+    assert np.allclose(rec.seen[0].points[2], [4.0, 10.0], atol=1e-3)  # 30 m north of the origin: 10 m of home

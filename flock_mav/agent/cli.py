@@ -41,6 +41,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--forget-silent", action="store_true", help="drop silent neighbours instead of keeping them")
     p.add_argument("--range", type=float, default=math.inf, help="with telemetry: only neighbours within this (m)")
     p.add_argument("--seed", type=int, default=0, help="seed of the own-clock jitter")
+    p.add_argument("--shared-origin", default="", metavar="LAT,LON,ALT",
+                   help="with telemetry: every vehicle's LOCAL_NED origin, if they share one (then neighbours' "
+                   "LOCAL_POSITION_NED are fixes too)")
     p.add_argument("--obstacles-json", default="[]", help="with telemetry: the obstacle map, a JSON list of "
                    '{"type": "disc", "lat_deg", "lon_deg", "radius_m"} or {"type": "polygon", "vertices_latlon"}')
     p.add_argument("--log", help="append JSON Lines status records to this file")
@@ -94,11 +97,21 @@ def build_core(args: argparse.Namespace) -> AgentCore:
     if not args.range > 0:
         raise ParameterError("--range", "must be > 0 (inf: unlimited)", args.range)
     obstacles = _obstacles(args.obstacles_json)
+    shared = None
+    if args.shared_origin:
+        from flock_mav.protocol.geodesy import GeoPoint
+
+        try:
+            lat, lon, alt = (float(v) for v in args.shared_origin.split(","))
+            shared = GeoPoint(lat, lon, alt)
+        except (ValueError, ParameterError):
+            raise ParameterError("--shared-origin", "use LAT,LON,ALT (degrees, metres)", args.shared_origin) from None
     config = AgentConfig(altitude_m=args.altitude, path_latlon=parse_path(args.path), sysid=args.sysid,
                          perception=args.perception, look=args.look, look_rate_hz=args.look_rate,
                          look_jitter=args.look_jitter, silence_s=args.silence,
                          latency_s=args.latency_ms / 1000.0, keep_silent=not args.forget_silent,
-                         range_m=args.range, seed=args.seed, obstacles_latlon=obstacles)
+                         range_m=args.range, seed=args.seed, obstacles_latlon=obstacles,
+                         shared_origin=shared)
     return AgentCore(alg, params, config)
 
 

@@ -100,6 +100,9 @@ class AgentConfig:
     keep_silent: bool = True
     range_m: float = math.inf
     seed: int = 0
+    shared_origin: GeoPoint | None = None
+    """The common origin of every vehicle's LOCAL_NED, if there is one: then neighbours'
+    LOCAL_POSITION_NED on the swarm channel are fixes too."""
     obstacles_latlon: tuple[dict[str, Any], ...] = ()
     """telemetry: the obstacle map (a real companion's known map), each {"type": "disc", "lat_deg",
     "lon_deg", "radius_m"} or {"type": "polygon", "vertices_latlon": [[lat, lon], ...]}; at a Look the
@@ -158,7 +161,7 @@ class AgentCore:
         if c.perception == "telemetry" and c.look == "own-clock" and not c.look_rate_hz > 0:
             raise ValueError("own-clock Looks need look_rate_hz > 0")
         self.telemetry = c.perception == "telemetry"
-        self.table = NeighbourTable(c.sysid, c.silence_s, c.keep_silent, c.range_m)
+        self.table = NeighbourTable(c.sysid, c.silence_s, c.keep_silent, c.range_m, c.shared_origin)
         self.tstats = TelemetryStats()
         self.own_ne: np.ndarray | None = None
         self._own_ms = -1
@@ -295,6 +298,8 @@ class AgentCore:
         if kind == "GLOBAL_POSITION_INT":
             self.table.add_global(msg.get_srcSystem(), int(msg.time_boot_ms), msg.lat / 1e7, msg.lon / 1e7,
                                   msg.alt / 1000.0, self.clock_s)
+        elif kind == "LOCAL_POSITION_NED":
+            self.table.add_local(msg.get_srcSystem(), int(msg.time_boot_ms), float(msg.x), float(msg.y), self.clock_s)
         return self._look_if_due() if self.telemetry else []
 
     def _ask_own_position(self) -> list[Outgoing]:
