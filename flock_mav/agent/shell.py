@@ -38,12 +38,9 @@ class AgentProcess:
                                        source_component=AGENT_COMPID)
         self.swarm = swarm
         self.swarm_conn: Any = None
-        if swarm is not None:
-            from pymavlink import mavutil
-
-            # common dialect only: a neighbour's fixes are what any autopilot sends
-            self.swarm_conn = mavutil.mavlink_connection(swarm, source_system=core.sysid or DEFAULT_SYSID,
-                                                         source_component=AGENT_COMPID)
+        if swarm is not None:  # a neighbour's fixes are common-dialect messages; ours decodes them (and is loaded)
+            self.swarm_conn = mavutil_connection(swarm, source_system=core.sysid or DEFAULT_SYSID,
+                                                 source_component=AGENT_COMPID)
         self.log: IO[str] | None = open(log_path, "a", encoding="utf-8") if log_path else None  # noqa: SIM115
         self.stop_reason: str | None = None
         self.received: dict[str, int] = {}
