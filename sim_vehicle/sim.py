@@ -37,7 +37,7 @@ from sim_vehicle.faults import Delayed, DialectOff, Lossy, Silenced, SnapshotsSt
 from sim_vehicle.links import LinkPort, SinkEndpoint, Tap, UdpEndpoint
 from sim_vehicle.state import Phase
 from sim_vehicle.swarm_radio import SwarmRadio
-from sim_vehicle.telemetry import LINK_COMPANION, LINK_GROUND, LINK_NAMES, SWARM_LINK_NAME
+from sim_vehicle.telemetry import LINK_COMPANION, LINK_GROUND, LINK_NAMES, swarm_tlog_name
 from sim_vehicle.truth import TruthLog
 
 MAX_DATAGRAMS_PER_WAKE = 256
@@ -145,7 +145,7 @@ class Simulation:
             ep = UdpEndpoint(c.bind, port, f"vehicle {i} swarm link")
             self.sel.register(ep.sock, selectors.EVENT_READ, ("swarm", i))
         if c.link_tlog_dir is not None:
-            w = TlogWriter(Path(c.link_tlog_dir) / f"vehicle{i:03d}-{SWARM_LINK_NAME}.tlog")
+            w = TlogWriter(Path(c.link_tlog_dir) / swarm_tlog_name(i))
             self._writers.append(w)
             ep.tap = Tap(w, unix_us)
         return ep

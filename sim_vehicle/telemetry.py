@@ -25,6 +25,12 @@ SWARM_LINK_NAME = "swarm"
 """The swarm radio's link to a vehicle's agent (telemetry perception; sim_vehicle/swarm_radio.py)."""
 
 
+def swarm_tlog_name(index: int) -> str:
+    """The link tlog of vehicle `index`'s swarm link: swarm-vehicleNNN.tlog, not vehicleNNN-LINK.tlog,
+    because its fixes come from the other vehicles (each with its sender's sysid), not from vehicle NNN."""
+    return f"{SWARM_LINK_NAME}-vehicle{index:03d}.tlog"
+
+
 @dataclass(frozen=True)
 class Stream:
     """A periodic message: default rate (Hz, 0 = off) and its REQUEST_DATA_STREAM group (-1 none)."""

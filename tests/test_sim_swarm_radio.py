@@ -168,5 +168,5 @@ def test_fixes_reach_a_pymavlink_client_of_the_swarm_port_over_udp(tmp_path):
             assert [m.get_srcSystem() for m in after[-10:]] == [3] * 10  # 2 crashed: silent
         finally:
             conn.close()
-    assert (tmp_path / "vehicle000-swarm.tlog").stat().st_size > 0
+    assert (tmp_path / "swarm-vehicle000.tlog").stat().st_size > 0
     assert json.loads(json.dumps(info))["vehicles"][2]["swarm_port"] > 0
