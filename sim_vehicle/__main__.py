@@ -12,7 +12,14 @@ from typing import Any
 from flock_mav.errors import FlockMavError, ParameterError
 from flock_mav.lifeline import watch_parent
 from flock_mav.protocol.ports import DEFAULT_BASE_PORT, LOCALHOST, control_port
-from sim_vehicle.config import SCHEDULES, SimConfig, load_world, world_from_mapping
+from sim_vehicle.config import (
+    LOOK_TRIGGERS,
+    PERCEPTION_SOURCES,
+    SCHEDULES,
+    SimConfig,
+    load_world,
+    world_from_mapping,
+)
 
 
 def _speedup(text: str) -> float:
@@ -63,6 +70,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--k", type=int, help="k of the async / ssync k-bounded schedule")
     p.add_argument("--rate", type=float, help="activation rate per vehicle, Hz")
     p.add_argument("--start", choices=("ground", "hover"), help="on the ground disarmed, or hovering in GUIDED")
+    p.add_argument("--perception", choices=PERCEPTION_SOURCES,
+                   help="sensor (FLOCK_SNAPSHOT) or telemetry (the swarm radio; see sim_vehicle/README.md)")
+    p.add_argument("--look", choices=LOOK_TRIGGERS, help="with telemetry: FLOCK_LOOK from the schedule, or own-clock")
+    p.add_argument("--no-dialect", action="store_true",
+                   help="send no FLOCK_* message on any companion link (a stock autopilot's view)")
     p.add_argument("--bind", default=None, help=f"address to bind (default {LOCALHOST})")
     p.add_argument(
         "--out",
@@ -106,10 +118,15 @@ def config_from_args(args: argparse.Namespace) -> SimConfig:
         if value is not None:
             schedule[key] = value
     cfg = load_world(args.world, **overrides) if args.world is not None else world_from_mapping({}, **overrides)
-    if schedule:
-        from dataclasses import replace
+    from dataclasses import replace
 
+    if schedule:
         cfg = replace(cfg, schedule=replace(cfg.schedule, **schedule))
+    perception: dict[str, Any] = {k: v for k, v in (("source", args.perception), ("look", args.look)) if v}
+    if args.no_dialect:
+        perception["dialect"] = False
+    if perception:
+        cfg = replace(cfg, perception=replace(cfg.perception, **perception))
     return cfg
 
 

@@ -170,3 +170,12 @@ def test_fixes_reach_a_pymavlink_client_of_the_swarm_port_over_udp(tmp_path):
             conn.close()
     assert (tmp_path / "swarm-vehicle000.tlog").stat().st_size > 0
     assert json.loads(json.dumps(info))["vehicles"][2]["swarm_port"] > 0
+
+
+def test_the_command_line_switches_perception_and_the_dialect():
+    from sim_vehicle.__main__ import build_parser, config_from_args
+
+    cfg = config_from_args(build_parser().parse_args(["--count", "3", "--perception", "telemetry", "--look",
+                                                      "own-clock", "--no-dialect"]))
+    assert (cfg.perception.source, cfg.perception.look, cfg.perception.dialect) == ("telemetry", "own-clock", False)
+    assert config_from_args(build_parser().parse_args(["--count", "3"])).perception == Perception()
