@@ -300,6 +300,9 @@ def _check(c: SimConfig) -> None:
     check_perception("perception", p.source, p.look, p.rate_hz, p.latency_ms, p.loss, p.range_m)
     if not isinstance(p.dialect, bool):
         raise bad("perception.dialect", "must be true or false", p.dialect)
+    if p.telemetry and c.lockstep:
+        raise bad("lockstep", "cannot serve telemetry perception: an agent's Look waits for fixes sent after it "
+                  "began, and a lockstep clock waits for the agent's answer", True)
     s = c.schedule
     if s.model not in SCHEDULES:
         raise bad("schedule.model", f"must be one of {', '.join(SCHEDULES)}", s.model)

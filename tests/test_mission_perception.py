@@ -35,6 +35,7 @@ def _variant(tmp_path, old, new, name="ft-telemetry.toml"):
     ('look = "scheduler"', 'look = "scheduler"\ndialect = false', "perception.dialect"),
     ('look = "scheduler"', 'look = "scheduler"\ncolour = "red"', "perception.colour"),
     ("[perception]", "[sensing]\nnoise_m = 0.02\n\n[perception]", "sensing"),
+    ("speedup = 10.0", "lockstep = true", "schedule.lockstep"),
 ])
 def test_perception_rules_name_the_missions_field(tmp_path, old, new, field):
     with pytest.raises(MissionError) as exc:
@@ -91,3 +92,14 @@ def test_adaptive_agents_get_the_obstacle_map_in_latlon_and_forget_silent_neighb
     assert obstacles == obstacles_latlon(m) and [o["radius_m"] for o in obstacles] == [7.5, 5.0, 2.5]
     assert obstacles[0]["lat_deg"] > m.origin.lat_deg and obstacles[0]["lon_deg"] > m.origin.lon_deg  # NE of it
     assert tomllib.loads((MISSIONS / "adaptive-telemetry.toml").read_text())["perception"]["silence_s"] == 0.5
+
+
+def test_lockstep_cannot_serve_telemetry_perception_flag_or_world(tmp_path):
+    from flock_mav.mission.spec import with_overrides
+    from sim_vehicle.config import world_from_mapping
+
+    with pytest.raises(MissionError) as exc:
+        with_overrides(load_mission(MISSIONS / "ft-telemetry.toml"), lockstep=True)
+    assert exc.value.field.startswith("--lockstep")
+    with pytest.raises(Exception, match="lockstep"):
+        world_from_mapping({"perception": {"source": "telemetry"}}, lockstep=True)

@@ -381,6 +381,9 @@ def _check_perception(m: Mission) -> None:
             if value != default:
                 raise MissionError(file, f"perception.{name}", 'applies to source = "telemetry" only')
         return
+    if m.schedule.lockstep:
+        raise MissionError(file, "schedule.lockstep", "cannot serve telemetry perception: a Look waits for fixes "
+                           "sent after it began, and a lockstep clock waits for the Look's answer")
     gap_s = 1.0 / p.rate_hz + p.latency_ms / 1000.0
     if not (math.isfinite(p.silence_s) and p.silence_s >= 2 * gap_s):
         raise MissionError(file, "perception.silence_s", f"must be at least twice a fix's period plus latency "
