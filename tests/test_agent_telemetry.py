@@ -192,3 +192,25 @@ def test_neighbours_local_position_ned_counts_as_a_fix_only_with_a_shared_origin
         core.receive_swarm(_fix(7, 1050, -5.0, 0.0))
         assert len(rec.seen[0].points) == seen + 1
     assert np.allclose(rec.seen[0].points[2], [4.0, 10.0], atol=1e-3)  # 30 m north of the origin: 10 m of home
+
+
+def _fix_at(sysid, t_ms, north, east, height_m):
+    lat, lon, _ = TangentPlane(HOME).to_global(north, east)
+    return _frame(mavlink.MAVLink_global_position_int_message(t_ms, int(round(lat * 1e7)), int(round(lon * 1e7)),
+                                                               584000 + round(height_m * 1000),
+                                                               round(height_m * 1000), 0, 0, 0, 0), sysid=sysid)
+
+
+def test_own_clock_looks_begin_once_every_neighbour_heard_is_at_mission_altitude():
+    """All robots start together (Algorithm 1 counts from a common start): an agent at altitude does
+    not Look while a neighbour it hears is still climbing, or it would see it still for many Looks."""
+    core, rec = _core(look="own-clock", look_rate_hz=5.0)
+    _feed(core, [_frame(mavlink.MAVLink_local_position_ned_message(950, 0, 0, 0.0, 0, 0, 0))])  # on the ground
+    t = 1000
+    for k in range(60):  # 3 s at 20 Hz; the neighbour climbs at 4 m/s and is within 1 m of 10 m from k = 45
+        core.receive_swarm(_fix_at(5, t - 50, 10.0, 0.0, min(10.0, 0.2 * k)))
+        _feed(core, _vehicle(t)[2:] if k else _vehicle(t))
+        if k == 44:
+            assert core.stats.activations == 0
+        t += 50
+    assert 2 <= core.stats.activations <= 3

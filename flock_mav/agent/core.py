@@ -48,6 +48,8 @@ MAV_CMD_SET_MESSAGE_INTERVAL = 511
 OWN_POSITION_HZ = 20.0
 """With telemetry perception the agent asks its vehicle for LOCAL_POSITION_NED at this rate: its own
 position at a Look, and its clock (the vehicle's time_boot_ms), are then at most 50 ms old."""
+START_WAIT_S = 30.0
+"""own-clock: the longest an agent waits for its neighbours to reach mission altitude before Looking."""
 OWN_CLOCK_STEP_S = 1.0 / OWN_POSITION_HZ
 """How far the agent's clock may lag its vehicle's: it reads time from that stream."""
 
@@ -169,6 +171,7 @@ class AgentCore:
         """The Look waiting for fresh fixes: (look id, its time_boot_ms)."""
         self._pending_since_s = 0.0
         self._next_look_ms: int | None = None
+        self._ready_since_ms: int | None = None
         self._own_looks = 0
         self._rng = np.random.default_rng(c.seed)
         self._interval_asked = False
@@ -297,7 +300,7 @@ class AgentCore:
         kind = msg.get_type()
         if kind == "GLOBAL_POSITION_INT":
             self.table.add_global(msg.get_srcSystem(), int(msg.time_boot_ms), msg.lat / 1e7, msg.lon / 1e7,
-                                  msg.alt / 1000.0, self.clock_s)
+                                  msg.alt / 1000.0, self.clock_s, msg.relative_alt / 1000.0)
         elif kind == "LOCAL_POSITION_NED":
             self.table.add_local(msg.get_srcSystem(), int(msg.time_boot_ms), float(msg.x), float(msg.y), self.clock_s)
         return self._look_if_due() if self.telemetry else []
@@ -322,6 +325,8 @@ class AgentCore:
                 self._next_look_ms = None
             elif self._pending is None:
                 if self._next_look_ms is None:
+                    if not self._all_at_altitude():
+                        return []
                     self._next_look_ms = self.sim_time_ms + self._look_period_ms()
                 elif self.sim_time_ms >= self._next_look_ms:
                     self._own_looks += 1
@@ -357,6 +362,17 @@ class AgentCore:
                            "age_s_max": round(float(seen.ages_s[live].max()), 3) if live.any() else None,
                            "lag_ms_max": float(seen.fix_lags_ms[live].max()) if live.any() else None})
         return self._step(snapshot, look_id, look_ms)
+
+    def _all_at_altitude(self) -> bool:
+        """own-clock: Looks begin once every neighbour heard is at mission altitude too (or START_WAIT_S of
+        vehicle time has passed since this agent was ready): all robots start together, as Algorithm 1
+        assumes (docs/thesis-notes.md, own-clock Looks)."""
+        if self._ready_since_ms is None:
+            self._ready_since_ms = self.sim_time_ms
+        if self.sim_time_ms - self._ready_since_ms >= START_WAIT_S * 1000:
+            return True
+        c = self.config
+        return not self.table.below(c.altitude_m, c.altitude_tolerance_m, self.clock_s)
 
     def _obstacle_points(self, own: np.ndarray) -> np.ndarray:
         """The nearest point of each mapped obstacle within range_m of `own` (thesis frame)."""

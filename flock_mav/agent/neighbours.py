@@ -43,6 +43,8 @@ class Fix:
     alt_m: float = math.nan
     local_ne: tuple[float, float] | None = None
     """North, east in the shared LOCAL_NED origin (LOCAL_POSITION_NED), when that is the source."""
+    relative_alt_m: float = math.nan
+    """Height above the sender's home (GLOBAL_POSITION_INT.relative_alt), NaN when not known."""
 
 
 @dataclass(frozen=True)
@@ -103,13 +105,20 @@ class NeighbourTable:
         return fix
 
     def add_global(self, sysid: int, time_boot_ms: int, lat_deg: float, lon_deg: float, alt_m: float,
-                   now_s: float) -> bool:
-        """A GLOBAL_POSITION_INT fix (degrees, metres AMSL) heard at now_s; False if not newer than the held one."""
+                   now_s: float, relative_alt_m: float = math.nan) -> bool:
+        """A GLOBAL_POSITION_INT fix (degrees, metres AMSL, height above its home) heard at now_s; False if
+        not newer than the held one."""
         fix = self._accept(sysid, time_boot_ms, now_s)
         if fix is None:
             return False
-        fix.lat_deg, fix.lon_deg, fix.alt_m = lat_deg, lon_deg, alt_m
+        fix.lat_deg, fix.lon_deg, fix.alt_m, fix.relative_alt_m = lat_deg, lon_deg, alt_m, relative_alt_m
         return True
+
+    def below(self, altitude_m: float, tolerance_m: float, now_s: float) -> list[int]:
+        """System ids heard (not silent) whose latest fix is not within tolerance of `altitude_m` above
+        their home: vehicles still taking off (unknown heights do not count)."""
+        return [s for s, f in self.fixes.items() if not self.silent(f, now_s)
+                and abs(f.relative_alt_m - altitude_m) > tolerance_m]
 
     def add_local(self, sysid: int, time_boot_ms: int, north_m: float, east_m: float, now_s: float) -> bool:
         """A LOCAL_POSITION_NED fix about the shared origin; ignored (False) when no shared origin is known."""
