@@ -1,5 +1,7 @@
 """The Ray backend gives the process pool's rows: a local Ray cluster (`ray start --head` on free
-loopback ports, started here and stopped after) runs the same small F_T sweep as the pool."""
+loopback ports, started here and stopped after) runs the same small F_T sweep as the pool. Every Ray
+process here runs with an empty home folder (a token once left in ~/.ray must not make these pass):
+the test cluster has its own token in its own temp folder, a private instance makes its own."""
 
 import os
 import shutil
@@ -14,7 +16,7 @@ from pathlib import Path
 import pytest
 
 from flock_mav.sweep.driver import RESULTS
-from flock_mav.sweep.ray_backend import SINGLE_MACHINE_ENV, ray_available
+from flock_mav.sweep.ray_backend import SINGLE_MACHINE_ENV, TOKEN_ENV, TOKEN_PATH_ENV, ray_available, write_token
 from flock_mav.sweep.table import ResultsTable, comparable
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -29,6 +31,13 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+def _fresh_env(home: Path, **extra: str) -> dict[str, str]:
+    """Our environment as on a machine that never ran Ray: an empty HOME, no token variable."""
+    home.mkdir(exist_ok=True)
+    env = {k: v for k, v in os.environ.items() if k not in (TOKEN_ENV, TOKEN_PATH_ENV)}
+    return {**env, "HOME": str(home), **extra}
+
+
 def _session_processes(sid: int) -> list[str]:
     out = subprocess.run(["ps", "-eo", "pid,sid,args"], capture_output=True, text=True, check=True).stdout
     return [line for line in out.splitlines()[1:] if line.split()[1] == str(sid)]
@@ -39,9 +48,9 @@ def ray_cluster(tmp_path):
     """A one-node Ray cluster on 127.0.0.1 (its own session, so everything it starts is found and stopped)."""
     ray_bin = Path(sys.executable).with_name("ray")
     port, agent = _free_port(), _free_port()
-    env = {**os.environ, SINGLE_MACHINE_ENV: "0"}
     log = tmp_path / "ray-head.log"
     ray_tmp = tempfile.mkdtemp(prefix="fmray")  # short: Ray's socket paths must fit in 107 bytes
+    env = _fresh_env(tmp_path / "home", **{SINGLE_MACHINE_ENV: "0", TOKEN_PATH_ENV: str(write_token(ray_tmp))})
     argv = [str(ray_bin), "start", "--head", "--block", f"--port={port}", "--node-ip-address=127.0.0.1",
             f"--dashboard-agent-listen-port={agent}", "--include-dashboard=false", "--num-cpus=2",
             "--disable-usage-stats", f"--temp-dir={ray_tmp}"]
@@ -74,6 +83,14 @@ def ray_cluster(tmp_path):
 def test_a_ray_cluster_gives_the_pools_rows(tmp_path, ray_cluster):
     address, env = ray_cluster
     sweep = str(ROOT / "sweeps/ft-k-n.toml")
+    tokenless = {k: v for k, v in env.items() if k != TOKEN_PATH_ENV}
+    refused = subprocess.run([sys.executable, "-m", "flock_mav", "sweep", sweep, "--out", str(tmp_path / "no"),
+                              "--ray", address, *SMALL], capture_output=True, text=True, timeout=120, cwd=ROOT,
+                             env=tokenless, check=False)
+    assert refused.returncode == 2, refused.stdout + refused.stderr
+    assert f"--ray {address}: the cluster uses token authentication and this machine has no token" in refused.stderr
+    assert "RAY_AUTH_TOKEN_PATH" in refused.stderr and "Traceback" not in refused.stderr
+    assert not (tmp_path / "no").exists()
     on_ray = subprocess.run([sys.executable, "-m", "flock_mav", "sweep", sweep, "--out", str(tmp_path / "ray"),
                              "--ray", address, *SMALL], capture_output=True, text=True, timeout=300, cwd=ROOT, env=env,
                             check=False)
@@ -81,7 +98,7 @@ def test_a_ray_cluster_gives_the_pools_rows(tmp_path, ray_cluster):
     assert f"Ray cluster at {address}: 2 CPUs on 1 node" in on_ray.stderr
     on_pool = subprocess.run([sys.executable, "-m", "flock_mav", "sweep", sweep, "--out", str(tmp_path / "pool"),
                               "--workers", "2", *SMALL], capture_output=True, text=True, timeout=300, cwd=ROOT,
-                             check=False)
+                             env=env, check=False)
     assert on_pool.returncode == 0, on_pool.stderr
     ray_rows = {r["run_id"]: r for r in ResultsTable(tmp_path / "ray" / RESULTS).rows}
     pool_rows = {r["run_id"]: r for r in ResultsTable(tmp_path / "pool" / RESULTS).rows}
@@ -102,3 +119,15 @@ def test_an_address_where_nothing_answers_is_refused_at_once_and_nothing_is_writ
                        timeout=120, cwd=ROOT, check=False)
     assert p.returncode == 2 and f"--ray 127.0.0.1:{port}: cannot connect to a Ray cluster there" in p.stderr
     assert time.monotonic() - t0 < 30 and not (tmp_path / "o").exists()
+
+
+def test_a_private_instance_makes_its_own_token_and_leaves_home_alone(tmp_path):
+    home = tmp_path / "home"
+    p = subprocess.run([sys.executable, "-m", "flock_mav", "sweep", str(ROOT / "sweeps/ft-k-n.toml"), "--out",
+                        str(tmp_path / "o"), "--ray", "local", "--workers", "1", "--seeds", "1", "--set", "k=[2]",
+                        "--set", "n=[4]", "--set", "crashes=[0]", "--set", "activations=100"],
+                       capture_output=True, text=True, timeout=300, cwd=ROOT, env=_fresh_env(home), check=False)
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert "private local Ray instance" in p.stderr
+    assert [r["status"] for r in ResultsTable(tmp_path / "o" / RESULTS).rows] == ["ok"]
+    assert list(home.iterdir()) == []  # no ~/.ray/auth_token: the next `ray start` here finds no stray token

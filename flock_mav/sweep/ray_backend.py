@@ -7,6 +7,12 @@ is a cluster address (`HOST:PORT`, or `ray://HOST:PORT` for Ray Client). A priva
 sweep alone: its servers listen on 127.0.0.1 only, and it is stopped when the sweep ends. Cluster nodes
 need flock-mav installed (the same version); a run's kept files land on the node that ran it, under the
 same path.
+
+Ray 2.x clusters use token authentication by default: every process that starts or joins one needs the
+cluster's token (~/.ray/auth_token, or the file RAY_AUTH_TOKEN_PATH names, or RAY_AUTH_TOKEN). A
+private instance makes its own token in its own temp folder and points Ray there, so it works on a
+machine that never had one and writes nothing into the home folder; joining a cluster needs its token
+(docs/sweeps.md), and a missing one is refused with what to do.
 """
 
 from __future__ import annotations
@@ -14,6 +20,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
+import secrets
 import shutil
 import socket
 import tempfile
@@ -31,6 +38,13 @@ SINGLE_MACHINE_ENV = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"
 """Ray's switch for single-machine mode (every server on 127.0.0.1), which it turns on by itself only on
 Windows and macOS; "0" turns it on here too. Set for private instances, and by a user whose one-node
 cluster (`ray start --head --node-ip-address=127.0.0.1`) must stay on the loopback."""
+TOKEN_PATH_ENV = "RAY_AUTH_TOKEN_PATH"
+TOKEN_ENV = "RAY_AUTH_TOKEN"
+"""Ray's token sources besides ~/.ray/auth_token: a file's path, or the token itself."""
+TOKEN_FILE = "auth_token"
+NO_TOKEN = ("the cluster uses token authentication and this machine has no token for it: copy the head node's "
+            "token (`ray get-auth-token` there) to ~/.ray/auth_token here, or to a file that RAY_AUTH_TOKEN_PATH "
+            "names (docs/sweeps.md, \"Ray\")")
 POLL_S = 0.5
 PROBE_TIMEOUT_S = 3.0
 
@@ -77,6 +91,16 @@ def reachable(address: str, timeout_s: float = PROBE_TIMEOUT_S) -> bool:
         return False
 
 
+def write_token(folder: str | Path) -> Path:
+    """A new Ray authentication token (64 hex digits, as `ray get-auth-token --generate` makes) in
+    `folder`, readable by its owner alone; returns its path."""
+    path = Path(folder) / TOKEN_FILE
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    with os.fdopen(fd, "w") as f:
+        f.write(secrets.token_hex(32))
+    return path
+
+
 def _execute(spec: RunSpec, out: str) -> Row:
     return execute_run(spec, out)
 
@@ -95,9 +119,19 @@ class RayBackend:
         self._temp_dir: str | None = None
         self._ray: Any = None
         self._remote: Any = None
+        self._saved_env: dict[str, str | None] = {}
 
     def __enter__(self) -> RayBackend:
         ray = self._ray = _import_ray()
+        try:
+            self._connect(ray)
+        except BaseException:
+            self.__exit__()  # a private instance that could not start leaves no temp folder or variable
+            raise
+        self._remote = ray.remote(num_cpus=self.cpus_per_run, max_retries=0)(_execute)
+        return self
+
+    def _connect(self, ray: Any) -> None:
         quiet = {"include_dashboard": False, "log_to_driver": False, "logging_level": logging.WARNING}
         try:
             if self.address == "auto":
@@ -114,26 +148,42 @@ class RayBackend:
                 if not reachable(self.address):
                     raise ConnectionError(f"nothing answers at {self.address}")
                 ray.init(address=self.address, **quiet)
+        except ray.exceptions.AuthenticationError as exc:  # also a ConnectionError
+            raise FlockMavError(f"--ray {self.address}: {NO_TOKEN}; Ray said: {exc}") from None
         except ConnectionError as exc:
             raise FlockMavError(f"--ray {self.address}: cannot connect to a Ray cluster there ({exc})") from None
-        self._remote = ray.remote(num_cpus=self.cpus_per_run, max_retries=0)(_execute)
-        return self
 
     def _start_private(self, ray: Any, quiet: dict[str, Any]) -> None:
-        os.environ[SINGLE_MACHINE_ENV] = "0"  # inherited by the Ray processes started now
+        # its own short temp folder (Ray's socket paths must fit in 107 bytes), removed at the end
+        self._temp_dir = tempfile.mkdtemp(prefix="fmray-")
+        # inherited by the Ray processes started now; restored at the end
+        self._set_env(SINGLE_MACHINE_ENV, "0")
+        self._set_env(TOKEN_PATH_ENV, str(write_token(self._temp_dir)))
+        self._set_env(TOKEN_ENV, None)  # it would win over the file
         with contextlib.suppress(AttributeError):  # read when ray was imported; read again at each use
             ray._private.ray_constants.ENABLE_RAY_CLUSTER = False
         extra = {"num_cpus": self.workers} if self.workers else {}
-        # its own short temp folder (Ray's socket paths must fit in 107 bytes), removed at the end
-        self._temp_dir = tempfile.mkdtemp(prefix="fmray-")
         ray.init(address="local", _temp_dir=self._temp_dir, **quiet, **extra)
         self.private = True
+
+    def _set_env(self, name: str, value: str | None) -> None:
+        self._saved_env.setdefault(name, os.environ.get(name))
+        if value is None:
+            os.environ.pop(name, None)
+        else:
+            os.environ[name] = value
 
     def __exit__(self, *exc: object) -> None:
         if self._ray is not None and self._ray.is_initialized():
             self._ray.shutdown()
         if self._temp_dir is not None:
             shutil.rmtree(self._temp_dir, ignore_errors=True)
+        for name, value in self._saved_env.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
+        self._saved_env.clear()
 
     def cpus(self) -> float:
         """CPUs the cluster has."""
