@@ -14,7 +14,6 @@ import json
 import os
 import shlex
 import shutil
-import signal
 import sys
 import time
 from collections.abc import Iterator, Sequence
@@ -25,6 +24,7 @@ from typing import Any, Protocol, TextIO
 from flock_mav.errors import FlockMavError
 from flock_mav.sweep.expand import RunSpec, expand, plan_hash
 from flock_mav.sweep.progress import Progress, format_duration
+from flock_mav.sweep.signals import StopSignals
 from flock_mav.sweep.spec import Sweep
 from flock_mav.sweep.table import ResultsTable
 
@@ -46,7 +46,8 @@ class Backend(Protocol):
 
     def describe(self) -> str: ...
 
-    def run(self, specs: Sequence[RunSpec], out: Path, emit: Any, on_start: Any = None) -> None: ...
+    def run(self, specs: Sequence[RunSpec], out: Path, emit: Any, on_start: Any = None,
+            stop: StopSignals | None = None) -> None: ...
 
 
 @dataclass
@@ -159,20 +160,15 @@ def prepare(sweep: Sweep, runs: Sequence[RunSpec], out: Path, *, resume: bool, r
 
 
 @contextlib.contextmanager
-def _sigterm_interrupts() -> Iterator[None]:
-    """SIGTERM stops a sweep the way Ctrl-C does (workers stopped, finished rows kept)."""
-    def handler(signum: int, frame: object) -> None:
-        raise KeyboardInterrupt
-
+def _stop_signals() -> Iterator[StopSignals]:
+    """SIGTERM and SIGHUP stop a sweep the way Ctrl-C does (workers stopped, finished rows kept): each
+    is recorded and the backend's loop acts on it (`StopSignals`)."""
+    stop = StopSignals()
+    stop.install()
     try:
-        previous = signal.signal(signal.SIGTERM, handler)
-    except ValueError:  # not the main thread
-        yield
-        return
-    try:
-        yield
+        yield stop
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        stop.restore()
 
 
 def run_sweep(sweep: Sweep, out: str | Path, backend: Backend, *, resume: bool = False, retry_failed: bool = False,
@@ -185,7 +181,8 @@ def run_sweep(sweep: Sweep, out: str | Path, backend: Backend, *, resume: bool =
     check_folder(sweep, runs, out, resume=resume)
     labels = {r.run_id: r.label() for r in runs}
     points = len({r.point_id for r in runs})
-    with _sigterm_interrupts(), backend:  # a backend that cannot start leaves no folder behind
+    with _stop_signals() as stop, backend:  # a backend that cannot start leaves no folder behind
+        stop.install()  # again: starting Ray replaced SIGTERM's handler with its own
         table, todo = prepare(sweep, runs, out, resume=resume, retry_failed=retry_failed, overrides=overrides,
                               seeds=seeds)
         outcome = Outcome(out, len(runs), len(runs) - len(todo))
@@ -208,7 +205,9 @@ def run_sweep(sweep: Sweep, out: str | Path, backend: Backend, *, resume: bool =
             progress.finished(row, labels.get(str(row.get("run_id")), str(row.get("run_id"))))
 
         try:
-            backend.run(todo, out, emit, progress.started)
+            stop.check()
+            backend.run(todo, out, emit, progress.started, stop)
+            stop.check()  # a signal received as the last run ended still ends in the interrupted exit
         except KeyboardInterrupt:
             outcome.wall_s = time.monotonic() - t0
             progress.close()

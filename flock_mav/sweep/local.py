@@ -3,6 +3,11 @@
 A process per run means a run that crashes the interpreter (or leaks memory, or hangs) takes only its
 own row with it: its death or its timeout becomes a failed row and the pool goes on. Each worker is in
 its own process group, so Ctrl-C reaches the sweep alone and the sweep stops the workers itself.
+
+No signal handler here raises: the sweep's handler records the signal (`StopSignals`) and the pool's
+wait loop, woken by it, stops the workers. A worker running an engine run takes a stop signal's default
+action (it has nothing to clean up); one flying a mission records it, and its wait for `flock-mav run`
+stops the mission's processes (mission_run.py).
 """
 
 from __future__ import annotations
@@ -21,6 +26,7 @@ from typing import Any
 
 from flock_mav.sweep.execute import MISSION_TIMEOUT_MARGIN_S, execute_run, failed_row, preload
 from flock_mav.sweep.expand import RunSpec
+from flock_mav.sweep.signals import StopSignals
 
 POLL_S = 0.5
 STOP_GRACE_S = 10.0
@@ -37,19 +43,21 @@ class _Active:
     started: float
 
 
-def _terminated(signum: int, frame: object) -> None:
-    raise SystemExit(128 + signum)  # unwinds the run, so a mission stops the processes it started
-
-
-def _child(spec: RunSpec, out: str, conn: Connection) -> None:
+def _child(spec: RunSpec, out: str, conn: Connection, stop: StopSignals) -> None:
     os.setpgid(0, 0)
-    signal.signal(signal.SIGTERM, _terminated)
-    signal.signal(signal.SIGINT, _terminated)
+    stop.after_fork()
+    if spec.kind == "engine":
+        stop.default_action()
     devnull = os.open(os.devnull, os.O_RDWR)
     os.dup2(devnull, 0)
     os.dup2(devnull, 1)
     os.dup2(devnull, 2)
-    row = execute_run(spec, out)
+    try:
+        stop.check()  # a signal between the fork and here
+        row = execute_run(spec, out)
+        stop.check()
+    except KeyboardInterrupt:
+        raise SystemExit(128 + (stop.received or signal.SIGINT)) from None
     conn.send(row)
     conn.close()
 
@@ -75,19 +83,27 @@ class LocalPool:
         return f"process pool, {self.workers} worker{'s' if self.workers != 1 else ''}"
 
     def run(self, specs: Iterable[RunSpec], out: Path, emit: Callable[[Row], None],
-            on_start: Callable[[RunSpec], None] | None = None) -> None:
-        """Run every spec; `emit` gets each row as its run ends. Ctrl-C stops the workers and re-raises."""
+            on_start: Callable[[RunSpec], None] | None = None, stop: StopSignals | None = None) -> None:
+        """Run every spec; `emit` gets each row as its run ends. A stop signal recorded by `stop` (or
+        Ctrl-C) stops the workers and raises `Interrupted` (KeyboardInterrupt)."""
         pending = deque(specs)
         preload(list(pending))
         active: list[_Active] = []
+        stop = stop or StopSignals(())  # records nothing: the caller's own handlers apply
         try:
             while pending or active:
+                stop.check()  # after the rows of the runs that ended are emitted
                 while pending and len(active) < self.workers:
+                    stop.check()
                     spec = pending.popleft()
-                    active.append(self._start(spec, out))
+                    active.append(self._start(spec, out, stop))
                     if on_start:
                         on_start(spec)
-                wait([a.conn for a in active] + [a.process.sentinel for a in active], timeout=POLL_S)
+                waited = [a.conn for a in active] + [a.process.sentinel for a in active]
+                if stop.fileno() >= 0:
+                    waited.append(stop)
+                if stop in wait(waited, timeout=POLL_S):
+                    stop.drain()
                 for a in list(active):
                     row = self._check(a)
                     if row is not None:
@@ -98,9 +114,9 @@ class LocalPool:
                 _stop(a.process)
             raise
 
-    def _start(self, spec: RunSpec, out: Path) -> _Active:
+    def _start(self, spec: RunSpec, out: Path, stop: StopSignals) -> _Active:
         parent, child = self._ctx.Pipe(duplex=False)
-        p = self._ctx.Process(target=_child, args=(spec, str(out), child), name=f"sweep-run-{spec.run_id}")
+        p = self._ctx.Process(target=_child, args=(spec, str(out), child, stop), name=f"sweep-run-{spec.run_id}")
         p.start()
         with contextlib.suppress(OSError):
             os.setpgid(p.pid, p.pid)  # both sides set it, so the group exists before either goes on

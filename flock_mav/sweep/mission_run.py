@@ -19,6 +19,7 @@ from typing import Any
 
 from flock_mav.errors import FlockMavError
 from flock_mav.mission.spec import Mission, MissionError, parse_mission
+from flock_mav.sweep import signals
 from flock_mav.sweep.collect import mission_columns, review_columns
 from flock_mav.sweep.expand import RunSpec
 from flock_mav.sweep.spec import SweepError, unflatten
@@ -26,6 +27,8 @@ from flock_mav.sweep.toml_write import dumps
 
 STOP_GRACE_S = 60.0
 """After SIGTERM the mission runner lands nothing and stops every process it started; this long."""
+WAIT_STEP_S = 0.2
+"""How often a worker waiting for its mission looks for a stop signal."""
 RUN_EXIT_CODES = (0, 1)
 """`flock-mav run` exits 0 (criteria hold) or 1 (a criterion failed): both are a flown mission."""
 
@@ -63,7 +66,7 @@ def execute(spec: RunSpec, run_dir: Path) -> dict[str, Any]:
         proc = subprocess.Popen(argv, stdout=f, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                 start_new_session=True)
         try:
-            code = proc.wait(spec.options.timeout_s)
+            code = _wait(proc, spec.options.timeout_s)
         except subprocess.TimeoutExpired:
             stop(proc, out)
             raise RunTimeout(f"the mission ran longer than timeout_s = {spec.options.timeout_s:g} s") from None
@@ -82,6 +85,23 @@ def execute(spec: RunSpec, run_dir: Path) -> dict[str, Any]:
     if "review" in spec.options.sources:
         columns.update(review_columns(_review_metrics(spec, out)))
     return columns
+
+
+def _wait(proc: subprocess.Popen[bytes], timeout_s: float | None) -> int:
+    """`proc.wait(timeout_s)` that also ends (`Interrupted`) when this process's recorder got a stop
+    signal (a sweep worker told to stop); the caller then stops the mission."""
+    recorder = signals.current()
+    deadline = None if timeout_s is None else time.monotonic() + timeout_s
+    while True:
+        if recorder is not None:
+            recorder.check()
+        step = WAIT_STEP_S if deadline is None else min(WAIT_STEP_S, deadline - time.monotonic())
+        if step <= 0:
+            raise subprocess.TimeoutExpired(proc.args, timeout_s or 0.0)
+        try:
+            return proc.wait(step)
+        except subprocess.TimeoutExpired:
+            continue
 
 
 def _review_metrics(spec: RunSpec, out: Path) -> dict[str, Any]:

@@ -32,6 +32,7 @@ from typing import Any
 from flock_mav.errors import FlockMavError
 from flock_mav.sweep.execute import MISSION_TIMEOUT_MARGIN_S, execute_run, failed_row
 from flock_mav.sweep.expand import RunSpec
+from flock_mav.sweep.signals import StopSignals
 
 RAY_MISSING = "the Ray backend needs Ray, an optional extra: pip install 'flock-mav[ray]'"
 SINGLE_MACHINE_ENV = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"
@@ -203,15 +204,19 @@ class RayBackend:
         return min(slots, self.workers) if self.workers else slots
 
     def run(self, specs: Iterable[RunSpec], out: Path, emit: Callable[[Row], None],
-            on_start: Callable[[RunSpec], None] | None = None) -> None:
-        """Run every spec as a task; `emit` gets each row as its task ends. Ctrl-C cancels the tasks."""
+            on_start: Callable[[RunSpec], None] | None = None, stop: StopSignals | None = None) -> None:
+        """Run every spec as a task; `emit` gets each row as its task ends. A stop signal recorded by
+        `stop` (or Ctrl-C) cancels the tasks and raises `Interrupted` (KeyboardInterrupt)."""
         ray = self._ray
         pending = list(specs)[::-1]
         flight: dict[Any, tuple[RunSpec, float]] = {}
         window = self.window()
+        stop = stop or StopSignals(())
         try:
             while pending or flight:
+                stop.check()  # after the rows of the runs that ended are emitted
                 while pending and len(flight) < window:
+                    stop.check()
                     spec = pending.pop()
                     flight[self._remote.remote(spec, str(out))] = (spec, time.monotonic())
                     if on_start:
