@@ -193,6 +193,21 @@ def test_sigterm_keeps_finished_rows_stops_the_workers_and_resume_completes(tmp_
     assert all(comparable(next(r for r in rows if r["run_id"] == rid)) == comparable(row) for rid, row in kept.items())
 
 
+def test_a_closed_stderr_never_stops_the_sweep(tmp_path):
+    """`flock-mav sweep ... 2>&1 | head -1`: progress written after the reader left must not end the sweep."""
+    out = tmp_path / "bp"
+    proc = subprocess.Popen([sys.executable, "-m", "flock_mav", "sweep", str(ROOT / "sweeps/ft-k-n.toml"), "--out",
+                             str(out), "--workers", "2", "--progress-every", "0", *FT_SMALL], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+    assert proc.stdout is not None
+    first = proc.stdout.readline()
+    proc.stdout.close()  # as `head -1` does after its line
+    assert first.startswith(b"sweep ft-k-n: ")
+    assert proc.wait(240) == 0
+    rows = ResultsTable(out / RESULTS).rows
+    assert len(rows) == 4 and all(r["status"] == "ok" for r in rows)
+
+
 def test_cli_errors_name_the_file_field_and_rule(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text('name = "b"\n[base]\nalgorithm = "ft"\n[vary]\nn = [3]\ncrashes = [1]\n')

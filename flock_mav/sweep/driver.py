@@ -14,7 +14,6 @@ import json
 import os
 import shlex
 import shutil
-import sys
 import time
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
@@ -23,7 +22,7 @@ from typing import Any, Protocol, TextIO
 
 from flock_mav.errors import FlockMavError
 from flock_mav.sweep.expand import RunSpec, expand, plan_hash
-from flock_mav.sweep.progress import Progress, format_duration
+from flock_mav.sweep.progress import Progress, format_duration, status_stream
 from flock_mav.sweep.signals import StopSignals
 from flock_mav.sweep.spec import Sweep
 from flock_mav.sweep.table import ResultsTable
@@ -175,7 +174,7 @@ def run_sweep(sweep: Sweep, out: str | Path, backend: Backend, *, resume: bool =
               overrides: Sequence[str] = (), seeds: int | None = None, stream: TextIO | None = None,
               runs: Sequence[RunSpec] | None = None, interval_s: float = 10.0) -> Outcome:
     """Run a sweep into folder `out` (absolute paths are used, so runs started elsewhere find it)."""
-    stream = stream or sys.stderr
+    stream = status_stream(stream)  # a closed stream never stops the sweep
     out = Path(out).resolve()
     runs = list(runs) if runs is not None else plan(sweep)
     check_folder(sweep, runs, out, resume=resume)

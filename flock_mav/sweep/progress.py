@@ -1,12 +1,17 @@
 """Progress of a running sweep: runs done and failed, runs per minute, estimated time left.
 
 On a terminal one line is redrawn in place; otherwise (a log, CI) a line is printed at most every
-`interval_s` as runs finish. A failed run is announced at once, with its error.
+`interval_s` as runs finish. A failed run is announced at once, with its error. Progress is a courtesy:
+a stream that cannot be written (a closed pipe, `2>&1 | head -1`, a terminal gone) is given up, and
+the sweep goes on (its results table is what matters).
 """
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import math
+import os
 import sys
 import time
 from typing import Any, TextIO
@@ -26,16 +31,68 @@ def format_duration(seconds: float | None) -> str:
     return f"{s}s"
 
 
+class StatusStream:
+    """A text stream for status lines that gives up, silently, on the first failed write or flush."""
+
+    def __init__(self, stream: TextIO) -> None:
+        self.stream = stream
+        self.broken = False
+
+    def write(self, text: str) -> int:
+        """Write, unless the stream failed before; never raises OSError."""
+        if not self.broken:
+            try:
+                self.stream.write(text)
+            except (OSError, ValueError) as exc:  # ValueError: the stream was closed
+                self._give_up(exc)
+        return len(text)
+
+    def flush(self) -> None:
+        """Flush, unless the stream failed before; never raises OSError."""
+        if not self.broken:
+            try:
+                self.stream.flush()
+            except (OSError, ValueError) as exc:
+                self._give_up(exc)
+
+    def isatty(self) -> bool:
+        """Whether the stream is a terminal (False once given up)."""
+        try:
+            return not self.broken and bool(getattr(self.stream, "isatty", lambda: False)())
+        except (OSError, ValueError):
+            return False
+
+    def _give_up(self, exc: Exception) -> None:
+        self.broken = True
+        if not (isinstance(exc, BrokenPipeError) or getattr(exc, "errno", None) == errno.EIO):
+            return
+        # The reader is gone for good: what is still buffered, and anything else written to this file
+        # later (an error message, the interpreter's flush at exit), goes nowhere instead of failing
+        # again (Python's docs on SIGPIPE).
+        with contextlib.suppress(OSError, ValueError, AttributeError):
+            fd = self.stream.fileno()
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, fd)
+            os.close(devnull)
+
+
+def status_stream(stream: TextIO | StatusStream | None) -> StatusStream:
+    """`stream` (default stderr) as a StatusStream (itself if it is one)."""
+    if isinstance(stream, StatusStream):
+        return stream
+    return StatusStream(stream or sys.stderr)
+
+
 class Progress:
     """Counts and prints; `clock` is injectable for tests."""
 
-    def __init__(self, name: str, total: int, finished_before: int, stream: TextIO | None = None,
+    def __init__(self, name: str, total: int, finished_before: int, stream: TextIO | StatusStream | None = None,
                  interval_s: float = 10.0, clock: Any = time.monotonic) -> None:
         self.name = name
         self.total = total
         self.before = finished_before
-        self.stream = stream or sys.stderr
-        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.stream = status_stream(stream)
+        self.tty = self.stream.isatty()
         self.interval_s = interval_s
         self.clock = clock
         self.t0 = clock()
