@@ -3,6 +3,7 @@ mission runner (simulator, agent processes, MAVSDK), each on ports of its own, t
 review's metrics as the rows."""
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -45,3 +46,26 @@ def test_free_running_sweep_flies_a_mission_per_run_and_reports(tmp_path):
                          text=True, timeout=120, cwd=ROOT, check=False)
     assert rep.returncode == 0 and "schedule.rate_spread=0.6 schedule.k=2: 1/1 ok" in rep.stdout
     assert len(list((out / "report").glob("*.png"))) == 5
+
+
+def test_a_mission_that_fails_at_start_up_is_a_failed_row_with_its_cause(tmp_path):
+    """The simulator refuses to start (a stand-in `sim_vehicle` found first on PYTHONPATH): the row says
+    so, with the exit code of `flock-mav run` and the simulator's own words."""
+    shadow = tmp_path / "shadow" / "sim_vehicle"
+    shadow.mkdir(parents=True)
+    (shadow / "__init__.py").write_text("")
+    (shadow / "__main__.py").write_text('import sys\nprint("sim-vehicle: error: world refused (test stand-in)", '
+                                        'file=sys.stderr)\nsys.exit(3)\n')
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(shadow.parent), *filter(None, [os.environ.get(
+        "PYTHONPATH")])])}
+    out = tmp_path / "bad"
+    p = subprocess.run([sys.executable, "-m", "flock_mav", "sweep", str(ROOT / "sweeps/free-running-k.toml"), "--out",
+                        str(out), "--seeds", "1", "--workers", "1", "--set", "schedule.rate_spread=[0.0]", "--set",
+                        "schedule.k=[2]"], capture_output=True, text=True, timeout=120, cwd=tmp_path, env=env,
+                       check=False)
+    assert p.returncode == 1, p.stdout + p.stderr
+    (row,) = ResultsTable(out / RESULTS).rows
+    assert row["status"] == "failed"
+    assert "the mission never reached its handover: the simulator exited with code 3" in row["error"]
+    assert "world refused (test stand-in)" in row["error"] and "flock-mav run exited with code 1" in row["error"]
+    assert "no tlog" not in row["error"], row["error"]

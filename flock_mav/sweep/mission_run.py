@@ -79,11 +79,22 @@ def execute(spec: RunSpec, run_dir: Path) -> dict[str, Any]:
     if not summary_path.is_file():
         raise FlockMavError(f"flock-mav run left no summary.json: {_tail(log)}")
     summary = json.loads(summary_path.read_text(encoding="utf-8"))
+    if summary.get("handover_t_s") is None:  # nothing flew, so nothing was measured
+        cause = summary.get("error") or (f"interrupted by {summary['interrupted']}" if summary.get("interrupted")
+                                         else "no error recorded")
+        raise FlockMavError(f"the mission never reached its handover: {cause} (flock-mav run exited with code "
+                            f"{code}; {log.name} ends: {_tail(log)})")
     columns: dict[str, Any] = {}
     if "mission" in spec.options.sources:
         columns.update(mission_columns(summary))
     if "review" in spec.options.sources:
-        columns.update(review_columns(_review_metrics(spec, out)))
+        try:
+            metrics = _review_metrics(spec, out)
+        except Exception as exc:
+            raise FlockMavError(f"review of the run folder failed: {type(exc).__name__}: {exc} (the mission's "
+                                f"error: {summary.get('error') or 'none'}; flock-mav run exited with code {code}; "
+                                f"{log.name} ends: {_tail(log)})") from exc
+        columns.update(review_columns(metrics))
     return columns
 
 
