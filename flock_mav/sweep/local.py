@@ -2,7 +2,9 @@
 
 A process per run means a run that crashes the interpreter (or leaks memory, or hangs) takes only its
 own row with it: its death or its timeout becomes a failed row and the pool goes on. Each worker is in
-its own process group, so Ctrl-C reaches the sweep alone and the sweep stops the workers itself.
+its own process group, so Ctrl-C reaches the sweep alone and the sweep stops the workers itself. Each
+worker is on the pool's lifeline (`flock_mav.lifeline`): if the sweep dies without stopping them (kill
+-9), they stop within seconds, and so do the mission processes they started.
 
 No signal handler here raises: the sweep's handler records the signal (`StopSignals`) and the pool's
 wait loop, woken by it, stops the workers. A worker running an engine run takes a stop signal's default
@@ -24,6 +26,7 @@ from multiprocessing.connection import Connection, wait
 from pathlib import Path
 from typing import Any
 
+from flock_mav.lifeline import Lifeline
 from flock_mav.sweep.execute import MISSION_TIMEOUT_MARGIN_S, execute_run, failed_row, preload
 from flock_mav.sweep.expand import RunSpec
 from flock_mav.sweep.signals import StopSignals
@@ -43,11 +46,12 @@ class _Active:
     started: float
 
 
-def _child(spec: RunSpec, out: str, conn: Connection, stop: StopSignals) -> None:
+def _child(spec: RunSpec, out: str, conn: Connection, stop: StopSignals, lifeline: Lifeline) -> None:
     os.setpgid(0, 0)
     stop.after_fork()
     if spec.kind == "engine":
         stop.default_action()
+    lifeline.adopt_in_fork()  # the sweep's death is a SIGTERM, acted on like the sweep's own stop
     devnull = os.open(os.devnull, os.O_RDWR)
     os.dup2(devnull, 0)
     os.dup2(devnull, 1)
@@ -90,13 +94,14 @@ class LocalPool:
         preload(list(pending))
         active: list[_Active] = []
         stop = stop or StopSignals(())  # records nothing: the caller's own handlers apply
+        lifeline = Lifeline()
         try:
             while pending or active:
                 stop.check()  # after the rows of the runs that ended are emitted
                 while pending and len(active) < self.workers:
                     stop.check()
                     spec = pending.popleft()
-                    active.append(self._start(spec, out, stop))
+                    active.append(self._start(spec, out, stop, lifeline))
                     if on_start:
                         on_start(spec)
                 waited = [a.conn for a in active] + [a.process.sentinel for a in active]
@@ -113,10 +118,13 @@ class LocalPool:
             for a in active:
                 _stop(a.process)
             raise
+        finally:
+            lifeline.close()
 
-    def _start(self, spec: RunSpec, out: Path, stop: StopSignals) -> _Active:
+    def _start(self, spec: RunSpec, out: Path, stop: StopSignals, lifeline: Lifeline) -> _Active:
         parent, child = self._ctx.Pipe(duplex=False)
-        p = self._ctx.Process(target=_child, args=(spec, str(out), child, stop), name=f"sweep-run-{spec.run_id}")
+        p = self._ctx.Process(target=_child, args=(spec, str(out), child, stop, lifeline),
+                              name=f"sweep-run-{spec.run_id}")
         p.start()
         with contextlib.suppress(OSError):
             os.setpgid(p.pid, p.pid)  # both sides set it, so the group exists before either goes on

@@ -2,7 +2,9 @@
 
 The mission is flown by the real mission runner in its own process (simulator, agents, MAVSDK), which
 picks free ports itself (the simulator starts with --base-port 0), so runs side by side on one node
-never collide. Its summary.json and review's metrics.json are the run's figures.
+never collide. Its summary.json and review's metrics.json are the run's figures. It is on the worker's
+lifeline (`flock_mav.lifeline`): if the worker dies without stopping it, it stops itself, and with it
+the simulator and agents.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from flock_mav.errors import FlockMavError
+from flock_mav.lifeline import Lifeline
 from flock_mav.mission.spec import Mission, MissionError, parse_mission
 from flock_mav.sweep import signals
 from flock_mav.sweep.collect import mission_columns, review_columns
@@ -62,9 +65,10 @@ def execute(spec: RunSpec, run_dir: Path) -> dict[str, Any]:
     out = run_dir / "run"
     log = run_dir / "run.log"
     argv = [sys.executable, "-m", "flock_mav", "run", str(mission_file), "--out", str(out)]
-    with open(log, "wb") as f:
+    lifeline = Lifeline()
+    with open(log, "wb") as f, contextlib.closing(lifeline):
         proc = subprocess.Popen(argv, stdout=f, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                start_new_session=True)
+                                start_new_session=True, pass_fds=lifeline.pass_fds, env=lifeline.env())
         try:
             code = _wait(proc, spec.options.timeout_s)
         except subprocess.TimeoutExpired:
