@@ -22,6 +22,7 @@ import subprocess
 import sys
 import time
 
+from flock_mav.lifeline import Lifeline
 from flock_mav.protocol import codec
 from flock_mav.protocol.dialect import mavlink as M
 from sim_vehicle.config import Schedule, SimConfig
@@ -68,6 +69,8 @@ def sink_run(n: int, sim_s: float, activations: bool) -> tuple[float, float, int
 
 CLIENT = r"""
 import math, selectors, socket, sys, time
+from flock_mav.lifeline import watch_parent
+watch_parent()  # ends with the benchmark, however it ends
 from flock_mav.protocol import codec
 from flock_mav.protocol.dialect import mavlink as M, parser
 ports = [tuple(map(int, p.split(":"))) for p in sys.argv[2:]]
@@ -127,8 +130,9 @@ def udp_run(n: int, wall_s: float) -> dict[str, float]:
     """Real time with a client process on every link: the sim's factor, CPU, messages delivered."""
     with SimProcess(["--count", str(n), "--speedup", "1", "--start", "hover", "--bind", "127.0.0.1"]) as sim:
         ports = [f"{sim.ground_port(i)}:{sim.companion_port(i)}" for i in range(n)]
+        lifeline = Lifeline()
         client = subprocess.Popen([sys.executable, "-c", CLIENT, str(wall_s), *ports], stdout=subprocess.PIPE,
-                                  text=True)  # fmt: skip
+                                  text=True, pass_fds=lifeline.pass_fds, env=lifeline.env())  # fmt: skip
         time.sleep(1.0)  # let the client register everywhere
         s0 = sim.control("status")
         cpu0, t0 = _cpu_s(sim.proc.pid), time.monotonic()
@@ -136,6 +140,7 @@ def udp_run(n: int, wall_s: float) -> dict[str, float]:
         s1 = sim.control("status")
         cpu1, t1 = _cpu_s(sim.proc.pid), time.monotonic()
         out = client.communicate(timeout=wall_s + 30)[0].split()
+        lifeline.close()
         assert sim.alive()
     got, bad, client_cpu = int(out[0]), int(out[1]), float(out[2])
     return {
