@@ -131,3 +131,31 @@ def test_a_private_instance_makes_its_own_token_and_leaves_home_alone(tmp_path):
     assert "private local Ray instance" in p.stderr
     assert [r["status"] for r in ResultsTable(tmp_path / "o" / RESULTS).rows] == ["ok"]
     assert list(home.iterdir()) == []  # no ~/.ray/auth_token: the next `ray start` here finds no stray token
+
+
+def test_kill_9_of_a_sweep_on_a_private_instance_leaves_no_ray_process(tmp_path):
+    from test_sweep_orphans import GONE_WITHIN_S, _descendants, _gone_within
+
+    proc = subprocess.Popen([sys.executable, "-m", "flock_mav", "sweep", str(ROOT / "sweeps/ft-k-n.toml"), "--out",
+                             str(tmp_path / "o"), "--ray", "local", "--workers", "2", "--seeds", "4", "--set", "k=[2]",
+                             "--set", "n=[6]", "--set", "crashes=[0]", "--set", "activations=200000"], cwd=ROOT,
+                            env=_fresh_env(tmp_path / "home"), stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 120
+        while sum(c.startswith("ray::_execute") for c in _descendants(proc.pid).values()) < 2:
+            assert proc.poll() is None and time.monotonic() < deadline, "the Ray tasks did not start"
+            time.sleep(0.2)
+        tree = _descendants(proc.pid)
+        temp_dirs = [p for p in Path(tempfile.gettempdir()).glob("fmray-*")
+                     if any(str(p) in cmd for cmd in tree.values())]
+        proc.kill()
+        proc.wait(10)
+        took, left = _gone_within(tree, GONE_WITHIN_S)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(10)
+    assert left == [], left
+    assert len(temp_dirs) == 1 and not temp_dirs[0].exists()  # the instance's folder (and token) removed
+    print(f"kill -9 of a sweep on a private Ray instance: its {len(tree)} processes gone {took:.1f} s later")

@@ -4,7 +4,8 @@ Every run is one Ray task calling the same `execute_run` as the process pool, so
 same. `auto` joins the cluster this machine belongs to (RAY_ADDRESS, or one started with `ray start`)
 and otherwise starts a private one for the sweep; `local` always starts a private one; anything else
 is a cluster address (`HOST:PORT`, or `ray://HOST:PORT` for Ray Client). A private cluster serves this
-sweep alone: its servers listen on 127.0.0.1 only, and it is stopped when the sweep ends. Cluster nodes
+sweep alone: its servers listen on 127.0.0.1 only, and it is stopped when the sweep ends, however the
+sweep ends (a watch on the sweep's lifeline stops what is left: flock_mav/sweep/ray_reaper.py). Cluster nodes
 need flock-mav installed (the same version); a run's kept files land on the node that ran it, under the
 same path.
 
@@ -23,6 +24,8 @@ import os
 import secrets
 import shutil
 import socket
+import subprocess
+import sys
 import tempfile
 import time
 from collections.abc import Callable, Iterable
@@ -30,8 +33,10 @@ from pathlib import Path
 from typing import Any
 
 from flock_mav.errors import FlockMavError
+from flock_mav.lifeline import Lifeline
 from flock_mav.sweep.execute import MISSION_TIMEOUT_MARGIN_S, execute_run, failed_row
 from flock_mav.sweep.expand import RunSpec
+from flock_mav.sweep.ray_reaper import END, MARK_ENV, TERM_GRACE_S
 from flock_mav.sweep.signals import StopSignals
 
 RAY_MISSING = "the Ray backend needs Ray, an optional extra: pip install 'flock-mav[ray]'"
@@ -121,6 +126,8 @@ class RayBackend:
         self._ray: Any = None
         self._remote: Any = None
         self._saved_env: dict[str, str | None] = {}
+        self._lifeline: Lifeline | None = None
+        self._reaper: subprocess.Popen[bytes] | None = None
 
     def __enter__(self) -> RayBackend:
         ray = self._ray = _import_ray()
@@ -157,7 +164,9 @@ class RayBackend:
     def _start_private(self, ray: Any, quiet: dict[str, Any]) -> None:
         # its own short temp folder (Ray's socket paths must fit in 107 bytes), removed at the end
         self._temp_dir = tempfile.mkdtemp(prefix="fmray-")
+        self._start_reaper(self._temp_dir)
         # inherited by the Ray processes started now; restored at the end
+        self._set_env(MARK_ENV, self._temp_dir)
         self._set_env(SINGLE_MACHINE_ENV, "0")
         self._set_env(TOKEN_PATH_ENV, str(write_token(self._temp_dir)))
         self._set_env(TOKEN_ENV, None)  # it would win over the file
@@ -166,6 +175,14 @@ class RayBackend:
         extra = {"num_cpus": self.workers} if self.workers else {}
         ray.init(address="local", _temp_dir=self._temp_dir, **quiet, **extra)
         self.private = True
+
+    def _start_reaper(self, temp_dir: str) -> None:
+        """The private instance's watch, on this process's lifeline (it must not carry the mark itself)."""
+        self._lifeline = Lifeline()
+        env = self._lifeline.env({k: v for k, v in os.environ.items() if k != MARK_ENV})
+        self._reaper = subprocess.Popen([sys.executable, "-m", "flock_mav.sweep.ray_reaper", temp_dir],
+                                        pass_fds=self._lifeline.pass_fds, env=env, stdin=subprocess.PIPE,
+                                        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
 
     def _set_env(self, name: str, value: str | None) -> None:
         self._saved_env.setdefault(name, os.environ.get(name))
@@ -179,6 +196,16 @@ class RayBackend:
             self._ray.shutdown()
         if self._temp_dir is not None:
             shutil.rmtree(self._temp_dir, ignore_errors=True)
+        if self._lifeline is not None and self._reaper is not None:
+            with contextlib.suppress(OSError), self._reaper.stdin as notice:  # type: ignore[union-attr]
+                notice.write(END)
+            self._lifeline.close()  # the watch stops what Ray left running, then ends
+            try:
+                self._reaper.wait(TERM_GRACE_S + 10.0)
+            except subprocess.TimeoutExpired:
+                self._reaper.kill()
+                self._reaper.wait()
+            self._lifeline = self._reaper = None
         for name, value in self._saved_env.items():
             if value is None:
                 os.environ.pop(name, None)
