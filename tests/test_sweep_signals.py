@@ -74,16 +74,23 @@ def test_a_stop_signal_at_any_moment_interrupts_the_sweep_and_keeps_finished_row
     stream = io.StringIO()
     sweep = _sweep(tmp_path)
     _ARMED.update(when=when, fork=at, sig=sig, pid=os.getpid(), seen=0)
-    previous = signal.getsignal(sig)
+    missed: list[int] = []
+
+    def spare(signum, frame):  # the handler before the sweep: set, as a background job may have it ignored
+        missed.append(signum)
+
+    original = signal.signal(sig, spare)
     try:
         with pytest.raises(KeyboardInterrupt):
             run_sweep(sweep, out, LocalPool(2), stream=stream, interval_s=0)
+        restored = signal.getsignal(sig)
     finally:
         timer = _ARMED.get("timer")
         _ARMED.clear()
         if timer:
             timer.join()
-    assert signal.getsignal(sig) is previous  # the sweep's handler is gone again
+        signal.signal(sig, original)
+    assert missed == [] and restored is spare  # the sweep's handler had it, and is gone again
     assert "sweep sig: interrupted; " in stream.getvalue() and "--resume" in stream.getvalue()
     rows = ResultsTable(out / RESULTS).rows
     done = set(done_file.read_text().split())
@@ -93,3 +100,21 @@ def test_a_stop_signal_at_any_moment_interrupts_the_sweep_and_keeps_finished_row
     if (when, at) == ("after", 3):
         outcome = run_sweep(sweep, out, LocalPool(2), resume=True, stream=io.StringIO())
         assert outcome.ok == RUNS - len(rows) and len(ResultsTable(out / RESULTS).rows) == RUNS
+
+
+def test_a_signal_ignored_before_the_sweep_stays_ignored(tmp_path, monkeypatch):
+    """`nohup flock-mav sweep ...`: SIGHUP was ignored, so a closed terminal does not stop the sweep."""
+    from flock_mav.sweep import engine_run
+
+    monkeypatch.setattr(engine_run, "execute", _fake_execute)
+    done_file = tmp_path / "done"
+    monkeypatch.setenv("SWEEP_TEST_DONE", str(done_file))
+    original = signal.signal(signal.SIGHUP, signal.SIG_IGN)
+    _ARMED.update(when="after", fork=2, sig=signal.SIGHUP, pid=os.getpid(), seen=0)
+    try:
+        outcome = run_sweep(_sweep(tmp_path), tmp_path / "out", LocalPool(2), stream=io.StringIO())
+        after = signal.getsignal(signal.SIGHUP)
+    finally:
+        _ARMED.clear()
+        signal.signal(signal.SIGHUP, original)
+    assert outcome.ok == RUNS and after == signal.SIG_IGN
