@@ -21,7 +21,8 @@ from flock_mav.sweep.table import ResultsTable
 RUNS = 8
 _ARMED: dict = {}
 """The fork hook's order while a trial runs: at the `fork`-th fork, at moment `when` (before or after
-it), send `sig`; or (`timer`) `fork` seconds after the first fork."""
+it), send `sig`; or (`timer`) `fork` seconds after the first fork. Before: the worker forked then
+inherits the recorded signal and stops at once; the pool must not take its death for a failed run."""
 
 
 def _fork_hook(when: str) -> None:
@@ -30,6 +31,8 @@ def _fork_hook(when: str) -> None:
     if _ARMED["when"] == "timer" and when == "after" and "timer" not in _ARMED:  # once the sweep runs
         _ARMED["timer"] = threading.Timer(float(_ARMED["fork"]), os.kill, (os.getpid(), _ARMED["sig"]))
         _ARMED["timer"].start()
+    if _ARMED["when"] == "before" and when == "after" and _ARMED.get("seen") == _ARMED["fork"]:
+        time.sleep(0.1)  # the new worker, which inherited the recorded signal, acts on it before we look
     if _ARMED["when"] != when:
         return
     _ARMED["seen"] = int(_ARMED.get("seen", 0)) + 1
@@ -95,7 +98,7 @@ def test_a_stop_signal_at_any_moment_interrupts_the_sweep_and_keeps_finished_row
     rows = ResultsTable(out / RESULTS).rows
     done = set(done_file.read_text().split())
     assert len(rows) < RUNS and all(r["status"] == "ok" for r in rows)
-    assert {r["run_id"] for r in rows} <= done  # a row only for a run that finished
+    assert {r["run_id"] for r in rows} <= done  # a row only for a run that finished, none for a stopped one
     assert multiprocessing.active_children() == []  # every worker stopped and reaped
     if (when, at) == ("after", 3):
         outcome = run_sweep(sweep, out, LocalPool(2), resume=True, stream=io.StringIO())

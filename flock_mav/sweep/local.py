@@ -110,10 +110,12 @@ class LocalPool:
                 if stop in wait(waited, timeout=POLL_S):
                     stop.drain()
                 for a in list(active):
-                    row = self._check(a)
-                    if row is not None:
+                    ended = self._check(a)
+                    if ended is not None:
                         active.remove(a)
-                        emit(row)
+                        row, reported = ended
+                        if reported or stop.received is None:  # a worker's death may be the stop's doing
+                            emit(row)
         except BaseException:
             for a in active:
                 _stop(a.process)
@@ -131,8 +133,9 @@ class LocalPool:
         child.close()
         return _Active(p, parent, spec, time.monotonic())
 
-    def _check(self, a: _Active) -> Row | None:
-        """The run's row if it ended (finished, died or timed out), else None."""
+    def _check(self, a: _Active) -> tuple[Row, bool] | None:
+        """The run's row if it ended (finished, died or timed out), and whether the worker reported it;
+        else None."""
         elapsed = time.monotonic() - a.started
         if a.conn.poll():
             try:
@@ -143,12 +146,12 @@ class LocalPool:
             _stop(a.process)
             a.conn.close()
             if row is not None:
-                return row
-            return failed_row(a.spec, "failed", _death(a.process), elapsed, "local")
+                return row, True
+            return failed_row(a.spec, "failed", _death(a.process), elapsed, "local"), False
         if not a.process.is_alive():
             a.process.join()
             a.conn.close()
-            return failed_row(a.spec, "failed", _death(a.process), elapsed, "local")
+            return failed_row(a.spec, "failed", _death(a.process), elapsed, "local"), False
         limit = a.spec.options.timeout_s
         if limit is not None:
             if a.spec.kind == "mission":
@@ -157,7 +160,7 @@ class LocalPool:
                 _stop(a.process)
                 a.conn.close()
                 return failed_row(a.spec, "timeout", f"the run ran longer than timeout_s = {limit:g} s and was "
-                                  "stopped", elapsed, "local")
+                                  "stopped", elapsed, "local"), False
         return None
 
 
