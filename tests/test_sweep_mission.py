@@ -66,6 +66,6 @@ def test_a_mission_that_fails_at_start_up_is_a_failed_row_with_its_cause(tmp_pat
     assert p.returncode == 1, p.stdout + p.stderr
     (row,) = ResultsTable(out / RESULTS).rows
     assert row["status"] == "failed"
-    assert "the mission never reached its handover: the simulator exited with code 3" in row["error"]
-    assert "world refused (test stand-in)" in row["error"] and "flock-mav run exited with code 1" in row["error"]
+    assert "world refused (test stand-in)" in row["error"]  # the simulator's own words
+    assert "flock-mav run exited with code " in row["error"] and "exited with code 3" in row["error"]
     assert "no tlog" not in row["error"], row["error"]

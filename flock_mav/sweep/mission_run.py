@@ -77,17 +77,14 @@ def execute(spec: RunSpec, run_dir: Path) -> dict[str, Any]:
         except BaseException:
             stop(proc, out)
             raise
-    if code not in RUN_EXIT_CODES:
-        raise FlockMavError(f"flock-mav run exited with code {code}: {_tail(log)}")
     summary_path = out / "summary.json"
-    if not summary_path.is_file():
-        raise FlockMavError(f"flock-mav run left no summary.json: {_tail(log)}")
-    summary = json.loads(summary_path.read_text(encoding="utf-8"))
+    summary = _read_summary(summary_path)
+    if code not in RUN_EXIT_CODES:
+        raise FlockMavError(f"flock-mav run failed: {_cause(code, summary, log)}")
+    if summary is None:
+        raise FlockMavError(f"flock-mav run left no summary.json: {_cause(code, summary, log)}")
     if summary.get("handover_t_s") is None:  # nothing flew, so nothing was measured
-        cause = summary.get("error") or (f"interrupted by {summary['interrupted']}" if summary.get("interrupted")
-                                         else "no error recorded")
-        raise FlockMavError(f"the mission never reached its handover: {cause} (flock-mav run exited with code "
-                            f"{code}; {log.name} ends: {_tail(log)})")
+        raise FlockMavError(f"the mission never reached its handover: {_cause(code, summary, log)}")
     columns: dict[str, Any] = {}
     if "mission" in spec.options.sources:
         columns.update(mission_columns(summary))
@@ -95,11 +92,29 @@ def execute(spec: RunSpec, run_dir: Path) -> dict[str, Any]:
         try:
             metrics = _review_metrics(spec, out)
         except Exception as exc:
-            raise FlockMavError(f"review of the run folder failed: {type(exc).__name__}: {exc} (the mission's "
-                                f"error: {summary.get('error') or 'none'}; flock-mav run exited with code {code}; "
-                                f"{log.name} ends: {_tail(log)})") from exc
+            raise FlockMavError(f"review of the run folder failed: {type(exc).__name__}: {exc}; "
+                                f"{_cause(code, summary, log)}") from exc
         columns.update(review_columns(metrics))
     return columns
+
+
+def _read_summary(path: Path) -> dict[str, Any] | None:
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return doc if isinstance(doc, dict) else None
+
+
+def _cause(code: int, summary: dict[str, Any] | None, log: Path) -> str:
+    """Why a mission run failed, in its own words: the runner's error (summary.json), the exit code of
+    `flock-mav run` and the last lines of its output."""
+    error = None
+    if summary is not None:
+        error = summary.get("error") or (f"interrupted by {summary['interrupted']}" if summary.get("interrupted")
+                                         else None)
+    said = f"{error}; " if error else ""
+    return f"{said}flock-mav run exited with code {code}; {log.name} ends: {_tail(log)}"
 
 
 def _wait(proc: subprocess.Popen[bytes], timeout_s: float | None) -> int:
