@@ -69,3 +69,28 @@ def test_a_mission_that_fails_at_start_up_is_a_failed_row_with_its_cause(tmp_pat
     assert "world refused (test stand-in)" in row["error"]  # the simulator's own words
     assert "flock-mav run exited with code " in row["error"] and "exited with code 3" in row["error"]
     assert "no tlog" not in row["error"], row["error"]
+
+
+@pytest.mark.slow
+def test_a_retried_run_flies_again_in_its_own_used_run_folder(tmp_path):
+    """`--retry-failed` re-runs a failed row into the folder its first try left: the sweep owns that folder,
+    so `flock-mav run` is told to replace it (a used folder is otherwise refused)."""
+    shadow = tmp_path / "shadow" / "sim_vehicle"
+    shadow.mkdir(parents=True)
+    (shadow / "__init__.py").write_text("")
+    (shadow / "__main__.py").write_text("import sys\nsys.exit(3)\n")
+    args = [sys.executable, "-m", "flock_mav", "sweep", str(ROOT / "sweeps/free-running-k.toml"), "--out",
+            str(tmp_path / "retry"), "--seeds", "1", "--workers", "1", "--set", "schedule.rate_spread=[0.0]",
+            "--set", "schedule.k=[2]", "--set", "duration_s=5", "--set", "schedule.speedup=5",
+            "--set", "faults=[{kind = \"crash\", vehicle = 2, at_s = 3}]"]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(shadow.parent), *filter(None, [os.environ.get(
+        "PYTHONPATH")])])}
+    first = subprocess.run(args, capture_output=True, text=True, timeout=120, cwd=tmp_path, env=env, check=False)
+    assert first.returncode == 1, first.stdout + first.stderr
+    (row,) = ResultsTable(tmp_path / "retry" / RESULTS).rows
+    assert row["status"] == "failed" and (tmp_path / "retry" / "runs" / row["run_id"] / "run").is_dir()
+    again = subprocess.run([*args, "--resume", "--retry-failed"], capture_output=True, text=True, timeout=300,
+                           cwd=ROOT, check=False)
+    assert again.returncode == 0, again.stdout + again.stderr
+    (row,) = ResultsTable(tmp_path / "retry" / RESULTS).rows
+    assert row["status"] == "ok", row["error"]

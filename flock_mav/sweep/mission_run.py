@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -63,6 +64,7 @@ def execute(spec: RunSpec, run_dir: Path) -> dict[str, Any]:
     mission_file = run_dir / "mission-in.toml"
     mission_file.write_text(dumps(mission_document(spec)), encoding="utf-8")
     out = run_dir / "run"
+    shutil.rmtree(out, ignore_errors=True)  # a retried run's earlier try: the sweep owns it, nothing stale may stay
     log = run_dir / "run.log"
     argv = [sys.executable, "-m", "flock_mav", "run", str(mission_file), "--out", str(out)]
     lifeline = Lifeline()
