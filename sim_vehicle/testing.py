@@ -16,10 +16,20 @@ import time
 from pathlib import Path
 from typing import Any
 
+from flock_mav.lifeline import Lifeline
 from sim_vehicle.control_interface import request
 
 READY_TIMEOUT_S = 20.0
 STOP_TIMEOUT_S = 10.0
+_LIFELINE: Lifeline | None = None
+"""One lifeline for every simulator this process starts: a killed test run leaves none behind."""
+
+
+def _lifeline() -> Lifeline:
+    global _LIFELINE  # noqa: PLW0603
+    if _LIFELINE is None or _LIFELINE.parent_pid != os.getpid():
+        _LIFELINE = Lifeline()
+    return _LIFELINE
 
 
 class SimProcess:
@@ -49,10 +59,12 @@ class SimProcess:
     def start(self) -> None:
         """Start the simulator and wait until its ports are open."""
         self.ready_file.unlink(missing_ok=True)
-        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        line = _lifeline()
+        env = line.env(dict(os.environ, PYTHONUNBUFFERED="1"))
         with open(self.stdout_path, "wb") as out, open(self.stderr_path, "wb") as err:
             self.proc = subprocess.Popen(
-                [sys.executable, "-m", "sim_vehicle", *self.args], stdout=out, stderr=err, env=env
+                [sys.executable, "-m", "sim_vehicle", *self.args], stdout=out, stderr=err, env=env,
+                pass_fds=line.pass_fds,
             )
         deadline = time.monotonic() + READY_TIMEOUT_S
         while not self.ready_file.exists():

@@ -149,3 +149,22 @@ def test_a_killed_or_hung_up_runner_leaves_no_simulator_or_agent(tmp_path, how):
     if how == signal.SIGHUP:  # ended like SIGTERM: the summary is written
         summary = json.loads((out / "summary.json").read_text())
         assert summary["interrupted"] == "SIGHUP"
+
+
+def test_a_killed_test_process_leaves_no_simulator_of_sim_process():
+    """`sim_vehicle.testing.SimProcess` (the tests' and benchmarks' simulator) is on its starter's lifeline."""
+    starter = subprocess.Popen([sys.executable, "-c", textwrap.dedent("""
+        import time
+        from sim_vehicle.testing import SimProcess
+        sim = SimProcess("--count", "1")
+        sim.start()
+        print(sim.proc.pid, flush=True)
+        time.sleep(600)
+    """)], stdout=subprocess.PIPE, text=True)
+    try:
+        pid = int(starter.stdout.readline())
+        assert _alive(pid)
+    finally:
+        starter.kill()
+        starter.wait()
+    _wait_gone([pid], 15.0)
