@@ -156,7 +156,7 @@ def test_a_killed_test_process_leaves_no_simulator_of_sim_process():
     starter = subprocess.Popen([sys.executable, "-c", textwrap.dedent("""
         import time
         from sim_vehicle.testing import SimProcess
-        sim = SimProcess("--count", "1")
+        sim = SimProcess(["--count", "1"])
         sim.start()
         print(sim.proc.pid, flush=True)
         time.sleep(600)
