@@ -2,7 +2,9 @@
 
 The mission is flown by the real mission runner in its own process (simulator, agents, MAVSDK), which
 picks free ports itself (the simulator starts with --base-port 0), so runs side by side on one node
-never collide. Its summary.json and review's metrics.json are the run's figures.
+never collide. Its summary.json and review's metrics.json are the run's figures. It is on the worker's
+lifeline (`flock_mav.lifeline`): if the worker dies without stopping it, it stops itself, and with it
+the simulator and agents.
 """
 
 from __future__ import annotations
@@ -10,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -18,7 +21,9 @@ from pathlib import Path
 from typing import Any
 
 from flock_mav.errors import FlockMavError
+from flock_mav.lifeline import Lifeline
 from flock_mav.mission.spec import Mission, MissionError, parse_mission
+from flock_mav.sweep import signals
 from flock_mav.sweep.collect import mission_columns, review_columns
 from flock_mav.sweep.expand import RunSpec
 from flock_mav.sweep.spec import SweepError, unflatten
@@ -26,6 +31,8 @@ from flock_mav.sweep.toml_write import dumps
 
 STOP_GRACE_S = 60.0
 """After SIGTERM the mission runner lands nothing and stops every process it started; this long."""
+WAIT_STEP_S = 0.2
+"""How often a worker waiting for its mission looks for a stop signal."""
 RUN_EXIT_CODES = (0, 1)
 """`flock-mav run` exits 0 (criteria hold) or 1 (a criterion failed): both are a flown mission."""
 
@@ -57,31 +64,76 @@ def execute(spec: RunSpec, run_dir: Path) -> dict[str, Any]:
     mission_file = run_dir / "mission-in.toml"
     mission_file.write_text(dumps(mission_document(spec)), encoding="utf-8")
     out = run_dir / "run"
+    shutil.rmtree(out, ignore_errors=True)  # a retried run's earlier try: the sweep owns it, nothing stale may stay
     log = run_dir / "run.log"
     argv = [sys.executable, "-m", "flock_mav", "run", str(mission_file), "--out", str(out)]
-    with open(log, "wb") as f:
+    lifeline = Lifeline()
+    with open(log, "wb") as f, contextlib.closing(lifeline):
         proc = subprocess.Popen(argv, stdout=f, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                start_new_session=True)
+                                start_new_session=True, pass_fds=lifeline.pass_fds, env=lifeline.env())
         try:
-            code = proc.wait(spec.options.timeout_s)
+            code = _wait(proc, spec.options.timeout_s)
         except subprocess.TimeoutExpired:
             stop(proc, out)
             raise RunTimeout(f"the mission ran longer than timeout_s = {spec.options.timeout_s:g} s") from None
         except BaseException:
             stop(proc, out)
             raise
-    if code not in RUN_EXIT_CODES:
-        raise FlockMavError(f"flock-mav run exited with code {code}: {_tail(log)}")
     summary_path = out / "summary.json"
-    if not summary_path.is_file():
-        raise FlockMavError(f"flock-mav run left no summary.json: {_tail(log)}")
-    summary = json.loads(summary_path.read_text(encoding="utf-8"))
+    summary = _read_summary(summary_path)
+    if code not in RUN_EXIT_CODES:
+        raise FlockMavError(f"flock-mav run failed: {_cause(code, summary, log)}")
+    if summary is None:
+        raise FlockMavError(f"flock-mav run left no summary.json: {_cause(code, summary, log)}")
+    if summary.get("handover_t_s") is None:  # nothing flew, so nothing was measured
+        raise FlockMavError(f"the mission never reached its handover: {_cause(code, summary, log)}")
     columns: dict[str, Any] = {}
     if "mission" in spec.options.sources:
         columns.update(mission_columns(summary))
     if "review" in spec.options.sources:
-        columns.update(review_columns(_review_metrics(spec, out)))
+        try:
+            metrics = _review_metrics(spec, out)
+        except Exception as exc:
+            raise FlockMavError(f"review of the run folder failed: {type(exc).__name__}: {exc}; "
+                                f"{_cause(code, summary, log)}") from exc
+        columns.update(review_columns(metrics))
     return columns
+
+
+def _read_summary(path: Path) -> dict[str, Any] | None:
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return doc if isinstance(doc, dict) else None
+
+
+def _cause(code: int, summary: dict[str, Any] | None, log: Path) -> str:
+    """Why a mission run failed, in its own words: the runner's error (summary.json), the exit code of
+    `flock-mav run` and the last lines of its output."""
+    error = None
+    if summary is not None:
+        error = summary.get("error") or (f"interrupted by {summary['interrupted']}" if summary.get("interrupted")
+                                         else None)
+    said = f"{error}; " if error else ""
+    return f"{said}flock-mav run exited with code {code}; {log.name} ends: {_tail(log)}"
+
+
+def _wait(proc: subprocess.Popen[bytes], timeout_s: float | None) -> int:
+    """`proc.wait(timeout_s)` that also ends (`Interrupted`) when this process's recorder got a stop
+    signal (a sweep worker told to stop); the caller then stops the mission."""
+    recorder = signals.current()
+    deadline = None if timeout_s is None else time.monotonic() + timeout_s
+    while True:
+        if recorder is not None:
+            recorder.check()
+        step = WAIT_STEP_S if deadline is None else min(WAIT_STEP_S, deadline - time.monotonic())
+        if step <= 0:
+            raise subprocess.TimeoutExpired(proc.args, timeout_s or 0.0)
+        try:
+            return proc.wait(step)
+        except subprocess.TimeoutExpired:
+            continue
 
 
 def _review_metrics(spec: RunSpec, out: Path) -> dict[str, Any]:
