@@ -319,7 +319,8 @@ class AgentCore:
         """Telemetry perception: start a Look on the agent's own clock when due, and run the pending
         Look once every neighbour has news or is silent (neighbours.py)."""
         now = self.clock_s
-        ready = self.flying and self.link_up and self.own_ne is not None and self.home is not None
+        ready = (self.flying and self.link_up and self.sysid is not None and self.own_ne is not None
+                 and self.home is not None)
         if self.config.look == "own-clock":
             if not ready:
                 self._next_look_ms = None
