@@ -142,6 +142,8 @@ class SimCore:
         if link == LINK_COMPANION and kind == "HEARTBEAT" and msg.get_srcComponent() == AGENT_COMPID:  # type: ignore[attr-defined]
             self.agent_seen_s[i] = wall_s
             self.agent_active[i] = msg.system_status == mavlink.MAV_STATE_ACTIVE  # type: ignore[attr-defined]
+            if self.radio is not None:
+                self.radio.relay_agent(i, msg)
             return
         handled = self.autopilot.handle(i, msg, link, self.now_us)
         for r in handled.replies:

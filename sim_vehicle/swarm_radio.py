@@ -1,5 +1,9 @@
 """The swarm radio: every vehicle broadcasts its position to every other vehicle within range.
 
+It also relays each vehicle's onboard agent's HEARTBEAT (component 191) as it arrives on the
+companion link, as a router forwards every component's traffic: so an agent that Looks on its own
+clock can tell a neighbour whose agent is flocking (MAV_STATE_ACTIVE) from one still starting.
+
 Telemetry perception (sim_vehicle/README.md, Perception). Each live vehicle sends a common-dialect
 GLOBAL_POSITION_INT from its own system id at `rate_hz` (each vehicle at its own phase, drawn from
 the simulator's generator). A broadcast goes to every other vehicle within `range_m` of the sender
@@ -17,15 +21,16 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from flock_mav.protocol import codec
-from flock_mav.protocol.identity import AUTOPILOT_COMPID
+from flock_mav.protocol.identity import AGENT_COMPID, AUTOPILOT_COMPID
 from sim_vehicle.config import Perception
-from sim_vehicle.core import TELEMETRY
+from sim_vehicle.core import REPLY, TELEMETRY
 from sim_vehicle.faults import Delayed, Lossy, Silenced
 from sim_vehicle.links import LinkPort, SinkEndpoint, UdpEndpoint
 from sim_vehicle.state import FleetState
 from sim_vehicle.telemetry import TelemetryBuilder
 
 FIX = codec.spec("GLOBAL_POSITION_INT")
+HEARTBEAT = codec.spec("HEARTBEAT")
 
 
 class Broadcast:
@@ -64,6 +69,8 @@ class SwarmRadio:
         self.endpoints = list(endpoints)
         self.tx = [LinkPort(Broadcast(i, self._fan_out), codec.Channel(int(sysids[i]), AUTOPILOT_COMPID), clock_us)
                    for i in range(n)]
+        self.agent_tx = [LinkPort(Broadcast(i, self._fan_out), codec.Channel(int(sysids[i]), AGENT_COMPID), clock_us)
+                         for i in range(n)]
         self.rx = [LinkPort(ep, codec.Channel(int(sysids[i]), AUTOPILOT_COMPID), clock_us)
                    for i, ep in enumerate(self.endpoints)]
         latency_us = round(perception.latency_ms * 1000)
@@ -103,9 +110,16 @@ class SwarmRadio:
         for port in self.rx:
             port.poll()
 
+    def relay_agent(self, i: int, msg: object) -> None:
+        """Vehicle i's agent sent a HEARTBEAT on its companion link: the radio carries it to the others."""
+        fields = {k: getattr(msg, k) for k in ("type", "autopilot", "base_mode", "custom_mode", "system_status",
+                                                "mavlink_version")}
+        self.agent_tx[i].send(REPLY, HEARTBEAT, codec.payload(HEARTBEAT, fields))
+
     def crash(self, i: int) -> None:
         """Vehicle i's radio dies with it: it neither sends nor hears."""
         self.tx[i].wrap(Silenced)
+        self.agent_tx[i].wrap(Silenced)
         self.rx[i].wrap(Silenced)
 
     def ports_info(self) -> list[int]:

@@ -214,3 +214,18 @@ def test_own_clock_looks_begin_once_every_neighbour_heard_is_at_mission_altitude
             assert core.stats.activations == 0
         t += 50
     assert 2 <= core.stats.activations <= 3
+
+
+def test_own_clock_looks_wait_for_every_neighbours_agent_to_be_active_when_the_channel_carries_them():
+    core, rec = _core(look="own-clock", look_rate_hz=5.0)
+    _feed(core, [_frame(mavlink.MAVLink_local_position_ned_message(950, 0, 0, 0.0, 0, 0, 0))])
+    t = 1000
+    for k in range(40):  # 2 s: the neighbour hovers at 10 m; its agent is STANDBY for 1 s, then ACTIVE
+        status = 3 if k < 20 else 4
+        core.receive_swarm(_frame(mavlink.MAVLink_heartbeat_message(18, 8, 0, 0, status, 3), sysid=5, compid=191))
+        core.receive_swarm(_fix_at(5, t - 50, 10.0, 0.0, 10.0))
+        _feed(core, _vehicle(t)[2:] if k else _vehicle(t))
+        if k == 19:
+            assert core.stats.activations == 0  # at altitude, but its agent is not flocking yet
+        t += 50
+    assert 2 <= core.stats.activations <= 4

@@ -179,3 +179,16 @@ def test_the_command_line_switches_perception_and_the_dialect():
                                                       "own-clock", "--no-dialect"]))
     assert (cfg.perception.source, cfg.perception.look, cfg.perception.dialect) == ("telemetry", "own-clock", False)
     assert config_from_args(build_parser().parse_args(["--count", "3"])).perception == Perception()
+
+
+def test_agents_heartbeats_are_relayed_to_the_others_from_the_agents_own_ids():
+    radio, fleet, eps, clock = _radio([(0, 0), (5, 0), (0, 5)], rate_hz=10.0)
+    hb = parser().parse_buffer(codec.Channel(2, 191).pack("HEARTBEAT", type=18, autopilot=8, base_mode=0,
+                                                           custom_mode=0, system_status=4, mavlink_version=3))[0]
+    radio.relay_agent(1, hb)
+    got = {i: [m for _, m in ep.got if m.get_type() == "HEARTBEAT"] for i, ep in enumerate(eps)}
+    assert got[1] == [] and len(got[0]) == len(got[2]) == 1
+    assert (got[0][0].get_srcSystem(), got[0][0].get_srcComponent(), got[0][0].system_status) == (2, 191, 4)
+    radio.crash(1)
+    radio.relay_agent(1, hb)
+    assert len([m for _, m in eps[0].got if m.get_type() == "HEARTBEAT"]) == 1

@@ -26,7 +26,7 @@ from flock_mav.memory_corruption import corrupt_memory
 from flock_mav.obstacles import ConvexPolygon, Disc, Obstacle
 from flock_mav.protocol.frames import ned_to_thesis, thesis_to_ned
 from flock_mav.protocol.geodesy import GeoPoint, TangentPlane
-from flock_mav.protocol.identity import AUTOPILOT_COMPID
+from flock_mav.protocol.identity import AGENT_COMPID, AUTOPILOT_COMPID
 from flock_mav.protocol.modes import CopterMode
 from flock_mav.protocol.snapshot import Assembler, WireSnapshot
 
@@ -303,6 +303,8 @@ class AgentCore:
                                   msg.alt / 1000.0, self.clock_s, msg.relative_alt / 1000.0)
         elif kind == "LOCAL_POSITION_NED":
             self.table.add_local(msg.get_srcSystem(), int(msg.time_boot_ms), float(msg.x), float(msg.y), self.clock_s)
+        elif kind == "HEARTBEAT" and msg.get_srcComponent() == AGENT_COMPID:
+            self.table.add_agent_heartbeat(msg.get_srcSystem(), int(msg.system_status) == MAV_STATE_ACTIVE)
         return self._look_if_due() if self.telemetry else []
 
     def _ask_own_position(self) -> list[Outgoing]:
@@ -326,7 +328,7 @@ class AgentCore:
                 self._next_look_ms = None
             elif self._pending is None:
                 if self._next_look_ms is None:
-                    if not self._all_at_altitude():
+                    if not self._everyone_started():
                         return []
                     self._next_look_ms = self.sim_time_ms + self._look_period_ms()
                 elif self.sim_time_ms >= self._next_look_ms:
@@ -364,16 +366,17 @@ class AgentCore:
                            "lag_ms_max": float(seen.fix_lags_ms[live].max()) if live.any() else None})
         return self._step(snapshot, look_id, look_ms)
 
-    def _all_at_altitude(self) -> bool:
-        """own-clock: Looks begin once every neighbour heard is at mission altitude too (or START_WAIT_S of
-        vehicle time has passed since this agent was ready): all robots start together, as Algorithm 1
-        assumes (docs/thesis-notes.md, own-clock Looks)."""
+    def _everyone_started(self) -> bool:
+        """own-clock: Looks begin once every neighbour heard is at mission altitude with its agent ACTIVE
+        (when the swarm channel carries agents' HEARTBEATs), or START_WAIT_S of vehicle time after this
+        agent was ready: all robots start together, as Algorithm 1 assumes (docs/thesis-notes.md,
+        own-clock Looks)."""
         if self._ready_since_ms is None:
             self._ready_since_ms = self.sim_time_ms
         if self.sim_time_ms - self._ready_since_ms >= START_WAIT_S * 1000:
             return True
         c = self.config
-        return not self.table.below(c.altitude_m, c.altitude_tolerance_m, self.clock_s)
+        return not self.table.not_started(c.altitude_m, c.altitude_tolerance_m, self.clock_s)
 
     def _obstacle_points(self, own: np.ndarray) -> np.ndarray:
         """The nearest point of each mapped obstacle within range_m of `own` (thesis frame)."""

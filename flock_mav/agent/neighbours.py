@@ -76,6 +76,8 @@ class NeighbourTable:
         self.shared_origin = shared_origin
         """The common origin of every vehicle's LOCAL_NED, if known (then LOCAL_POSITION_NED fixes are used)."""
         self.fixes: dict[int, Fix] = {}
+        self.agents_active: dict[int, bool] = {}
+        """Per system id, whether its onboard agent's latest HEARTBEAT heard here said MAV_STATE_ACTIVE."""
         self.home: GeoPoint | None = None
         self._plane: TangentPlane | None = None
         self._shared_offset_ne = np.zeros(2)
@@ -113,6 +115,21 @@ class NeighbourTable:
             return False
         fix.lat_deg, fix.lon_deg, fix.alt_m, fix.relative_alt_m = lat_deg, lon_deg, alt_m, relative_alt_m
         return True
+
+    def add_agent_heartbeat(self, sysid: int, active: bool) -> None:
+        """A neighbour's onboard agent's HEARTBEAT (the swarm channel carries them when it forwards
+        every component, as a router does)."""
+        if sysid != self.own_sysid:
+            self.agents_active[sysid] = active
+
+    def not_started(self, altitude_m: float, tolerance_m: float, now_s: float) -> list[int]:
+        """System ids heard (not silent) that have not started flocking: not within tolerance of
+        `altitude_m` above their home, or, once any agent's HEARTBEAT has been heard here, without an
+        ACTIVE one of their own."""
+        low = set(self.below(altitude_m, tolerance_m, now_s))
+        if self.agents_active:
+            low |= {s for s, f in self.fixes.items() if not self.silent(f, now_s) and not self.agents_active.get(s)}
+        return sorted(low)
 
     def below(self, altitude_m: float, tolerance_m: float, now_s: float) -> list[int]:
         """System ids heard (not silent) whose latest fix is not within tolerance of `altitude_m` above
