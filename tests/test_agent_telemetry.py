@@ -208,6 +208,7 @@ def test_own_clock_looks_begin_once_every_neighbour_heard_is_at_mission_altitude
     _feed(core, [_frame(mavlink.MAVLink_local_position_ned_message(950, 0, 0, 0.0, 0, 0, 0))])  # on the ground
     t = 1000
     for k in range(60):  # 3 s at 20 Hz; the neighbour climbs at 4 m/s and is within 1 m of 10 m from k = 45
+        core.receive_swarm(_frame(mavlink.MAVLink_heartbeat_message(18, 8, 0, 0, 4, 3), sysid=5, compid=191))
         core.receive_swarm(_fix_at(5, t - 50, 10.0, 0.0, min(10.0, 0.2 * k)))
         _feed(core, _vehicle(t)[2:] if k else _vehicle(t))
         if k == 44:
@@ -216,7 +217,7 @@ def test_own_clock_looks_begin_once_every_neighbour_heard_is_at_mission_altitude
     assert 2 <= core.stats.activations <= 3
 
 
-def test_own_clock_looks_wait_for_every_neighbours_agent_to_be_active_when_the_channel_carries_them():
+def test_own_clock_looks_wait_for_every_neighbours_agent_to_be_active_or_start_wait_s():
     core, rec = _core(look="own-clock", look_rate_hz=5.0)
     _feed(core, [_frame(mavlink.MAVLink_local_position_ned_message(950, 0, 0, 0.0, 0, 0, 0))])
     t = 1000
@@ -229,3 +230,16 @@ def test_own_clock_looks_wait_for_every_neighbours_agent_to_be_active_when_the_c
             assert core.stats.activations == 0  # at altitude, but its agent is not flocking yet
         t += 50
     assert 2 <= core.stats.activations <= 4
+
+
+def test_without_agent_heartbeats_on_the_channel_own_clock_looks_begin_start_wait_s_after_ready():
+    from flock_mav.agent.core import START_WAIT_S
+
+    core, rec = _core(look="own-clock", look_rate_hz=5.0)
+    _feed(core, [_frame(mavlink.MAVLink_local_position_ned_message(950, 0, 0, 0.0, 0, 0, 0))])  # on the ground
+    t = 1000
+    while core.stats.activations == 0 and t < 1000 + 2000 * START_WAIT_S:
+        core.receive_swarm(_fix_at(5, t - 50, 10.0, 0.0, 10.0))
+        _feed(core, _vehicle(t)[2:] if t > 1000 else _vehicle(t))
+        t += 50
+    assert START_WAIT_S * 1000 <= t - 1000 <= START_WAIT_S * 1000 + 1000

@@ -367,9 +367,9 @@ class AgentCore:
         return self._step(snapshot, look_id, look_ms)
 
     def _everyone_started(self) -> bool:
-        """own-clock: Looks begin once every neighbour heard is at mission altitude with its agent ACTIVE
-        (when the swarm channel carries agents' HEARTBEATs), or START_WAIT_S of vehicle time after this
-        agent was ready: all robots start together, as Algorithm 1 assumes (docs/thesis-notes.md,
+        """own-clock: Looks begin once every neighbour heard is at mission altitude with its agent ACTIVE,
+        or START_WAIT_S of vehicle time after this agent was ready (a swarm channel that carries no
+        agent HEARTBEAT): all robots start together, as Algorithm 1 assumes (docs/thesis-notes.md,
         own-clock Looks)."""
         if self._ready_since_ms is None:
             self._ready_since_ms = self.sim_time_ms

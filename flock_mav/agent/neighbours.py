@@ -124,11 +124,9 @@ class NeighbourTable:
 
     def not_started(self, altitude_m: float, tolerance_m: float, now_s: float) -> list[int]:
         """System ids heard (not silent) that have not started flocking: not within tolerance of
-        `altitude_m` above their home, or, once any agent's HEARTBEAT has been heard here, without an
-        ACTIVE one of their own."""
+        `altitude_m` above their home, or with no ACTIVE HEARTBEAT of their agent heard."""
         low = set(self.below(altitude_m, tolerance_m, now_s))
-        if self.agents_active:
-            low |= {s for s, f in self.fixes.items() if not self.silent(f, now_s) and not self.agents_active.get(s)}
+        low |= {s for s, f in self.fixes.items() if not self.silent(f, now_s) and not self.agents_active.get(s)}
         return sorted(low)
 
     def below(self, altitude_m: float, tolerance_m: float, now_s: float) -> list[int]:
