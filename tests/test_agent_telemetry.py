@@ -137,11 +137,23 @@ def test_sensor_perception_ignores_look_messages_and_swarm_fixes():
     assert core.stats.activations == 0
 
 
-def test_telemetry_asks_its_vehicle_for_local_position_ned_at_20_hz_once():
+def test_telemetry_asks_its_vehicle_for_local_position_ned_at_20_hz_and_its_home_once():
     core, _ = _core()
     cmds = [o for m in _vehicle(1000) for o in core.receive(m, 0.0) if o.name == "COMMAND_LONG"]
-    assert len(cmds) == 1 and cmds[0].fields["command"] == 511
+    assert [c.fields["command"] for c in cmds] == [511, 512]
     assert cmds[0].fields["param1"] == 32 and cmds[0].fields["param2"] == pytest.approx(50_000)
+    assert cmds[1].fields["param1"] == 242
+
+
+def test_telemetry_heartbeat_says_active_only_once_the_agent_can_look():
+    from flock_mav.agent.core import MAV_STATE_ACTIVE
+
+    core, _ = _core()
+    hb = _vehicle(1000)
+    statuses = []
+    for m in (hb[0], hb[2], hb[1]):  # flying at altitude before its home is known
+        statuses += [o.fields["system_status"] for o in core.receive(m, 0.0) if o.name == "HEARTBEAT"]
+    assert core.flying and statuses[-1] == MAV_STATE_ACTIVE and MAV_STATE_ACTIVE not in statuses[:-1]
 
 
 def test_the_obstacle_map_gives_the_nearest_point_of_each_obstacle_within_range():

@@ -45,6 +45,7 @@ HEARTBEAT_PERIOD_MS = 1000
 PERCEPTIONS = ("sensor", "telemetry")
 LOOK_TRIGGERS = ("scheduler", "own-clock")
 MAV_CMD_SET_MESSAGE_INTERVAL = 511
+MAV_CMD_REQUEST_MESSAGE = 512
 OWN_POSITION_HZ = 20.0
 """With telemetry perception the agent asks its vehicle for LOCAL_POSITION_NED at this rate: its own
 position at a Look, and its clock (the vehicle's time_boot_ms), are then at most 50 ms old."""
@@ -284,7 +285,7 @@ class AgentCore:
         if self.telemetry:
             out.extend(self._ask_own_position())
             out.extend(self._look_if_due())
-        if self.flying != self._announced_flying or self.sim_time_ms - self._heartbeat_ms >= HEARTBEAT_PERIOD_MS:
+        if self._ready() != self._announced_flying or self.sim_time_ms - self._heartbeat_ms >= HEARTBEAT_PERIOD_MS:
             # at once when we become (in)active, and at 1 Hz of the vehicle's clock, which may run
             # faster than ours: a link that stops hearing us stops streaming to us
             out.extend(self.heartbeat())
@@ -308,21 +309,24 @@ class AgentCore:
         return self._look_if_due() if self.telemetry else []
 
     def _ask_own_position(self) -> list[Outgoing]:
+        """Once: LOCAL_POSITION_NED at OWN_POSITION_HZ, and HOME_POSITION now (it streams at 0.2 Hz)."""
         if self._interval_asked or self.sysid is None:
             return []
         self._interval_asked = True
-        return [Outgoing("COMMAND_LONG", {
-            "target_system": self.sysid, "target_component": AUTOPILOT_COMPID,
-            "command": MAV_CMD_SET_MESSAGE_INTERVAL, "confirmation": 0,
-            "param1": 32.0, "param2": 1e6 / OWN_POSITION_HZ, "param3": 0.0, "param4": 0.0, "param5": 0.0,
-            "param6": 0.0, "param7": 0.0})]  # 32: LOCAL_POSITION_NED
+        return [self._command(MAV_CMD_SET_MESSAGE_INTERVAL, 32.0, 1e6 / OWN_POSITION_HZ),  # 32: LOCAL_POSITION_NED
+                self._command(MAV_CMD_REQUEST_MESSAGE, 242.0)]  # 242: HOME_POSITION
+
+    def _command(self, command: int, param1: float, param2: float = 0.0) -> Outgoing:
+        return Outgoing("COMMAND_LONG", {
+            "target_system": self.sysid, "target_component": AUTOPILOT_COMPID, "command": command,
+            "confirmation": 0, "param1": param1, "param2": param2, "param3": 0.0, "param4": 0.0, "param5": 0.0,
+            "param6": 0.0, "param7": 0.0})
 
     def _look_if_due(self) -> list[Outgoing]:
         """Telemetry perception: start a Look on the agent's own clock when due, and run the pending
         Look once every neighbour has news or is silent (neighbours.py)."""
         now = self.clock_s
-        ready = (self.flying and self.link_up and self.sysid is not None and self.own_ne is not None
-                 and self.home is not None)
+        ready = self._ready() and self.link_up
         if self.config.look == "own-clock":
             if not ready:
                 self._next_look_ms = None
@@ -400,13 +404,20 @@ class AgentCore:
     def heartbeat(self) -> list[Outgoing]:
         """Our HEARTBEAT: ACTIVE while flocking, STANDBY otherwise. Before the vehicle is heard,
         it is also what makes the vehicle's link start streaming to us."""
-        active = self.flying and self.link_up
-        self._announced_flying = self.flying
+        active = self._ready() and self.link_up
+        self._announced_flying = self._ready()
         self._heartbeat_ms = self.sim_time_ms
         status = MAV_STATE_ACTIVE if active else MAV_STATE_STANDBY
         return [Outgoing("HEARTBEAT", {"type": MAV_TYPE_ONBOARD_CONTROLLER, "autopilot": MAV_AUTOPILOT_INVALID,
                                        "base_mode": 0, "custom_mode": 0, "system_status": status,
                                        "mavlink_version": 3})]
+
+    def _ready(self) -> bool:
+        """Flying, and with telemetry perception also able to Look (its home and own position known):
+        what our HEARTBEAT announces as ACTIVE, which other agents wait for before their first Look."""
+        if not self.telemetry:
+            return self.flying
+        return self.flying and self.sysid is not None and self.own_ne is not None and self.home is not None
 
     def _set_home(self, lat: float, lon: float, alt: float) -> None:
         self.home = GeoPoint(lat, lon, alt)
