@@ -42,6 +42,10 @@ SUSPECTED_PER_PART = 20
 BELIEF_IS_LEADER, BELIEF_HAS_RANK, BELIEF_HAS_LEADER, BELIEF_HAS_TARGET = 1, 2, 4, 8
 MEMORY_CORRUPTION = 1
 HEARTBEAT_PERIOD_MS = 1000
+TELEMETRY_HEARTBEAT_PERIOD_MS = 200
+"""With telemetry perception our HEARTBEAT also reaches the other agents (the swarm channel relays it),
+and own-clock agents start Looking when every neighbour's says ACTIVE: five a second keeps their
+starts within a few tenths of a second of each other, even when copies are lost."""
 PERCEPTIONS = ("sensor", "telemetry")
 LOOK_TRIGGERS = ("scheduler", "own-clock")
 MAV_CMD_SET_MESSAGE_INTERVAL = 511
@@ -285,7 +289,8 @@ class AgentCore:
         if self.telemetry:
             out.extend(self._ask_own_position())
             out.extend(self._look_if_due())
-        if self._ready() != self._announced_flying or self.sim_time_ms - self._heartbeat_ms >= HEARTBEAT_PERIOD_MS:
+        period_ms = TELEMETRY_HEARTBEAT_PERIOD_MS if self.telemetry else HEARTBEAT_PERIOD_MS
+        if self._ready() != self._announced_flying or self.sim_time_ms - self._heartbeat_ms >= period_ms:
             # at once when we become (in)active, and at 1 Hz of the vehicle's clock, which may run
             # faster than ours: a link that stops hearing us stops streaming to us
             out.extend(self.heartbeat())
