@@ -340,6 +340,9 @@ class AgentCore:
                     if not self._everyone_started():
                         return []
                     self._next_look_ms = self.sim_time_ms + self._look_period_ms()
+                    self.notes.append({"event": "looks_begin", "neighbours": len(self.table.fixes),
+                                       "agents_active": sorted(s for s, a in self.table.agents_active.items() if a),
+                                       "ready_since_ms": self._ready_since_ms})
                 elif self.sim_time_ms >= self._next_look_ms:
                     self._own_looks += 1
                     self._pending = (self._own_looks, self.sim_time_ms)
