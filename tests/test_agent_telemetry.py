@@ -255,3 +255,16 @@ def test_without_agent_heartbeats_on_the_channel_own_clock_looks_begin_start_wai
         _feed(core, _vehicle(t)[2:] if t > 1000 else _vehicle(t))
         t += 50
     assert START_WAIT_S * 1000 <= t - 1000 <= START_WAIT_S * 1000 + 1000
+
+
+def test_fixes_before_the_vehicle_tells_its_time_are_not_taken_so_no_sender_reads_as_silent():
+    """An agent that comes up late hears the swarm before its vehicle: a fix stamped on a clock that has
+    not started would look 15 s old at the first Look, its sender silent, and own-clock Looks would
+    begin without waiting for it."""
+    core, rec = _core(look="own-clock", look_rate_hz=5.0)
+    assert core.receive_swarm(_fix_at(5, 14900, 10.0, 0.0, 10.0)) == [] and not core.table.fixes
+    _feed(core, _vehicle(15000))
+    core.receive_swarm(_fix_at(5, 14950, 10.0, 0.0, 10.0))
+    _feed(core, _vehicle(15050)[2:])
+    assert core.table.not_started(10.0, 1.0, core.clock_s) == [5]  # its agent's HEARTBEAT not heard yet
+    assert core._next_look_ms is None

@@ -302,7 +302,12 @@ class AgentCore:
         return self.sim_time_ms / 1000.0
 
     def receive_swarm(self, msg: Any) -> list[Outgoing]:
-        """Feed one decoded message from the swarm channel (telemetry perception): a neighbour's fix."""
+        """Feed one decoded message from the swarm channel (telemetry perception): a neighbour's fix.
+
+        Nothing is taken before the vehicle has told the agent its time: a fix stamped with a clock
+        that has not started would read as old, and its sender as silent, at the first Look."""
+        if self._own_ms < 0:
+            return []
         kind = msg.get_type()
         if kind == "GLOBAL_POSITION_INT":
             self.table.add_global(msg.get_srcSystem(), int(msg.time_boot_ms), msg.lat / 1e7, msg.lon / 1e7,
