@@ -121,8 +121,9 @@ def test_a_silent_neighbour_holds_a_look_back_at_most_silence_s_and_stays_motion
 def test_own_clock_looks_at_its_rate_of_vehicle_time_with_no_message_of_our_dialect():
     core, rec = _core(look="own-clock", look_rate_hz=2.0)
     t = 1000
-    for _ in range(40):  # 2 s of vehicle time at 20 Hz
+    for _ in range(60):  # 3 s of vehicle time at 20 Hz: 1 s listening to the swarm, then 2 s of Looks
         _feed(core, _vehicle(t)[2:] if t > 1000 else _vehicle(t))
+        core.receive_swarm(_frame(mavlink.MAVLink_heartbeat_message(18, 8, 0, 0, 4, 3), sysid=5, compid=191))
         core.receive_swarm(_fix(5, t, 10.0, 0.0))
         t += 50
     assert 3 <= core.stats.activations <= 4

@@ -172,6 +172,8 @@ class AgentCore:
         self.tstats = TelemetryStats()
         self.own_ne: np.ndarray | None = None
         self._own_ms = -1
+        self._clock_start_ms = 0
+        """Vehicle time when the agent first heard it: the swarm is listened to from then on."""
         self._pending: tuple[int, int] | None = None
         """The Look waiting for fresh fixes: (look id, its time_boot_ms)."""
         self._pending_since_s = 0.0
@@ -248,6 +250,8 @@ class AgentCore:
         elif kind == "LOCAL_POSITION_NED":
             self.altitude_m = -float(msg.z)
             if self.telemetry and int(msg.time_boot_ms) >= self._own_ms:
+                if self._own_ms < 0:
+                    self._clock_start_ms = int(msg.time_boot_ms)
                 self._own_ms = int(msg.time_boot_ms)
                 self.own_ne = np.array([float(msg.x), float(msg.y)])
                 self.sim_time_ms = max(self.sim_time_ms, int(msg.time_boot_ms))
@@ -393,6 +397,8 @@ class AgentCore:
         if self.sim_time_ms - self._ready_since_ms >= START_WAIT_S * 1000:
             return True
         c = self.config
+        if self.sim_time_ms - self._clock_start_ms < c.silence_s * 1000:
+            return False  # not listened long enough to have heard every neighbour that is not silent
         return not self.table.not_started(c.altitude_m, c.altitude_tolerance_m, self.clock_s)
 
     def _obstacle_points(self, own: np.ndarray) -> np.ndarray:
