@@ -25,15 +25,15 @@ def _variant(tmp_path, old, new, name="ft-telemetry.toml"):
 
 @pytest.mark.parametrize(("old", "new", "field"), [
     ('source = "telemetry"', 'source = "radar"', "perception.source"),
-    ('look = "scheduler"', 'look = "later"', "perception.look"),
+    ('look = "own-clock"', 'look = "later"', "perception.look"),
     ("loss = 0.1", "loss = 1.0", "perception.loss"),
     ("latency_ms = 100.0", "latency_ms = -5.0", "perception.latency_ms"),
     ("rate_hz = 10.0", "rate_hz = 0.0", "perception.rate_hz"),
     ("rate_hz = 10.0", "rate_hz = 10.0\nrange_m = 0.0", "perception.range_m"),
     ("rate_hz = 10.0", "rate_hz = 10.0\nsilence_s = 0.2", "perception.silence_s"),
-    ('look = "scheduler"', 'look = "own-clock"', "perception.look"),  # async schedule: needs the scheduler
-    ('look = "scheduler"', 'look = "scheduler"\ndialect = false', "perception.dialect"),
-    ('look = "scheduler"', 'look = "scheduler"\ncolour = "red"', "perception.colour"),
+    ('kind = "free"', 'kind = "async"', "perception.look"),  # the simulator's schedules need look = scheduler
+    ('look = "own-clock"', 'look = "scheduler"\ndialect = false', "perception.dialect"),
+    ('look = "own-clock"', 'look = "own-clock"\ncolour = "red"', "perception.colour"),
     ("[perception]", "[sensing]\nnoise_m = 0.02\n\n[perception]", "sensing"),
     ("speedup = 10.0", "lockstep = true", "schedule.lockstep"),
 ])
@@ -55,7 +55,7 @@ def test_sensor_perception_refuses_telemetry_only_fields(tmp_path):
 def test_the_world_file_carries_the_radio_and_the_simulator_reads_it_back(tmp_path):
     m = load_mission(MISSIONS / "ft-telemetry.toml")
     doc = world_document(m)
-    assert doc["perception"] == {"source": "telemetry", "look": "scheduler", "rate_hz": 10.0, "latency_ms": 100.0,
+    assert doc["perception"] == {"source": "telemetry", "look": "own-clock", "rate_hz": 10.0, "latency_ms": 100.0,
                                  "loss": 0.1, "range_m": "inf", "dialect": True}
     write_toml(doc, tmp_path / "world.toml")
     cfg = load_world(tmp_path / "world.toml")
@@ -67,14 +67,14 @@ def test_each_agent_gets_its_swarm_port_look_trigger_latency_and_silence(tmp_pat
     m = load_mission(MISSIONS / "ft-telemetry.toml")
     argv = MissionRunner(m, tmp_path)._perception_args(3, {"swarm_port": 40123})
     assert argv[:4] == ["--perception", "telemetry", "--swarm", "udpout:127.0.0.1:40123"]
-    assert argv[argv.index("--look") + 1] == "scheduler" and argv[argv.index("--latency-ms") + 1] == "100.0"
+    assert argv[argv.index("--look") + 1] == "own-clock" and argv[argv.index("--latency-ms") + 1] == "100.0"
+    assert argv[argv.index("--look-rate") + 1] == "5.0" and argv[argv.index("--look-jitter") + 1] == "0.1"
     assert "--forget-silent" not in argv  # F_T keeps a silent vehicle where it was last heard
     assert MissionRunner(load_mission(MISSIONS / "ft-async-crash.toml"), tmp_path)._perception_args(0, {}) == []
 
 
 def test_own_clock_agents_get_the_free_schedules_own_rates(tmp_path):
-    p = _variant(tmp_path, 'kind = "async"', 'kind = "free"\nrate_spread = 0.3')
-    p.write_text(p.read_text().replace('look = "scheduler"', 'look = "own-clock"'))
+    p = _variant(tmp_path, 'kind = "free"', 'kind = "free"\nrate_spread = 0.3')
     m = load_mission(p)
     runner = MissionRunner(m, tmp_path)
     rates = [float((a := runner._perception_args(i, {"swarm_port": 1}))[a.index("--look-rate") + 1])

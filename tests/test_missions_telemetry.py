@@ -4,6 +4,7 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -59,6 +60,7 @@ at_s = 20
 [criteria]
 no_collisions = true
 """
+MISSIONS = Path(__file__).resolve().parent.parent / "missions"
 ALLOWED = {"HEARTBEAT", "GLOBAL_POSITION_INT", "LOCAL_POSITION_NED", "HOME_POSITION", "COMMAND_ACK"}
 """What the agent's telemetry perception needs from its vehicle (it ignores the rest of the stream)."""
 
@@ -102,3 +104,29 @@ def test_no_frame_of_our_dialect_is_an_allowed_stock_message():
 
     assert not {codec.spec(n).msg_id for n in ALLOWED} & DIALECT_IDS
     assert codec.spec("FLOCK_LOOK").msg_id in DIALECT_IDS
+
+
+@pytest.mark.slow
+def test_ft_telemetry_with_the_schedulers_look_keeps_the_k_bound_and_detects_within_it(tmp_path):
+    """missions/ft-telemetry.toml flies free-running agents; the same mission with the simulator's
+    k-bounded async schedule sending FLOCK_LOOK (100 s, the follower's crash only)."""
+    text = (MISSIONS / "ft-telemetry.toml").read_text()
+    leader_crash = '[[faults]]\nkind = "crash"\nvehicle = "leader"\nat_s = 90\n'
+    changes = {'kind = "free"\n': 'kind = "async"\n', 'look = "own-clock"\n': 'look = "scheduler"\n',
+               "jitter = 0.1\n": "", "duration_s = 210\n": "duration_s = 100\n", leader_crash: ""}
+    for old, new in changes.items():
+        assert old in text
+        text = text.replace(old, new)
+    text = text[: text.index("[criteria]")] + "[criteria]\nno_collisions = true\ndetection_within_bound = true\n" \
+        "no_false_suspicions = true\n"
+    mission = tmp_path / "ft-telemetry-scheduler.toml"
+    mission.write_text(text)
+    out = tmp_path / "run"
+    p = subprocess.run([sys.executable, "-m", "flock_mav", "run", str(mission), "--out", str(out)],
+                       capture_output=True, text=True, timeout=300, check=False)
+    summary = json.loads((out / "summary.json").read_text())
+    why = f"{p.stdout[-3000:]}\n{p.stderr[-2000:]}"
+    assert p.returncode == 0 and summary["ok"], why
+    fig = summary["figures"]
+    assert fig["activations"] > 500 and fig["realized_k_simulator"] == 2 and fig["stragglers"] == 0, why
+    assert fig["false_suspicions"] == 0, why
