@@ -123,7 +123,9 @@ class Perception:
     (None: all) at `rate_hz`, `latency_ms` late, each copy lost with probability `loss`; each agent
     keeps the latest fix per system id (`flock_mav/agent/neighbours.py`). `look = "scheduler"`: the
     schedule's Looks arrive as a position-free FLOCK_LOOK (the k-bound kept); `look = "own-clock"`:
-    each agent Looks at the `free` schedule's rate_hz (spread, jitter) on its vehicle's clock.
+    each agent Looks at the `free` schedule's rate_hz (spread, jitter) on its vehicle's clock, from a
+    common start (every neighbour heard at altitude with its agent ACTIVE; the k-bound is then measured,
+    not enforced). Lockstep cannot serve telemetry perception.
     A neighbour unheard for `silence_s` is silent: it stays in the snapshot at its last fix (the
     crash model), and a Look waits for news from every other neighbour up to then (docs/thesis-notes.md).
     `dialect = false`: the simulator sends no FLOCK_* message to the agents (a stock autopilot);
