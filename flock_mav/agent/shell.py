@@ -135,7 +135,15 @@ def status_line(rec: dict[str, Any]) -> str:
             f"snapshots={rec['snapshots_completed']} ignored={rec['snapshots_ignored']} "
             f"dropped={rec['snapshots_dropped']} malformed_parts={rec['parts_malformed']} "
             f"corruptions={rec['corruptions']} step_errors={rec['step_errors']} link_losses={rec['link_losses']} "
-            f"answers_repeated={rec['answers_repeated']}")
+            f"answers_repeated={rec['answers_repeated']}" + _telemetry_line(rec))
+
+
+def _telemetry_line(rec: dict[str, Any]) -> str:
+    t = rec.get("telemetry")
+    if not t:
+        return ""
+    return (f" looks={t['looks']} looks_waited={t['looks_waited']} fixes_in={t['fixes_in']} "
+            f"fix_age_s_mean={t['fix_age_s_mean']} fix_age_s_max={t['fix_age_s_max']} silent_seen={t['silent_seen']}")
 
 
 def write_line(text: str) -> None:
