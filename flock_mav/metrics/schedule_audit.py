@@ -49,6 +49,14 @@ class ScheduleAudit:
     snapshot_age_mean: float | None
     snapshot_age_max: float | None
     """Age of the snapshot a move was computed from, when the move started (Look to Move)."""
+    realized_k_after_start: int | None = None
+    """Realized k without each robot's first interval (start, L_i^1]: what the rates give once
+    every robot runs (free-running agents start at different times)."""
+    start_spread: float | None = None
+    """Time from the first robot's first Look to the last robot's first Look."""
+    look_interval_min: float | None = None
+    look_interval_max: float | None = None
+    """Shortest and longest interval between two consecutive Looks of one robot."""
 
 
 def audit(looks: Sequence[tuple[float, int]], moves: Sequence[MoveRecord], robots: Sequence[int],
@@ -61,6 +69,15 @@ def audit(looks: Sequence[tuple[float, int]], moves: Sequence[MoveRecord], robot
     correct = [acts[r] for r in robots if r not in crashes]
     zero = sum(1 for m in moves if m.length_m <= zero_m and m.t_move < crashes.get(m.robot, math.inf))
     ages = np.array([m.t_move - m.t_look for m in moves], dtype=np.float64)
+    rk_run = realized_k(ordered, max(robots) + 1, first_intervals=False) if ordered and robots else None
+    firsts: dict[int, float] = {}
+    lasts: dict[int, float] = {}
+    gaps: list[float] = []
+    for t, r in ordered:
+        if r in lasts and t > lasts[r]:
+            gaps.append(t - lasts[r])
+        firsts.setdefault(r, t)
+        lasts[r] = t
     return ScheduleAudit(
         realized_k=rk,
         assumed_k=assumed_k,
@@ -72,6 +89,10 @@ def audit(looks: Sequence[tuple[float, int]], moves: Sequence[MoveRecord], robot
         zero_moves_correct=zero,
         snapshot_age_mean=float(ages.mean()) if len(ages) else None,
         snapshot_age_max=float(ages.max()) if len(ages) else None,
+        realized_k_after_start=rk_run,
+        start_spread=max(firsts.values()) - min(firsts.values()) if firsts else None,
+        look_interval_min=min(gaps) if gaps else None,
+        look_interval_max=max(gaps) if gaps else None,
     )
 
 

@@ -29,6 +29,7 @@ from flock_mav.obstacles import ConvexPolygon, Disc, Obstacle
 from flock_mav.protocol.frames import thesis_to_ned
 from flock_mav.protocol.geodesy import GeoPoint
 from flock_mav.protocol.identity import UNIQUE_SYSIDS
+from flock_mav.schedule.rate_bound import free_k_bound, free_look_intervals_s
 from sim_vehicle.config import (
     VehicleSpec,
     check_altitude,
@@ -87,7 +88,11 @@ class Vehicles:
 
 @dataclass(frozen=True)
 class Schedule:
-    """Who looks when: `free` (each agent at its own rate), or the simulator's fsync/ssync/async."""
+    """Who looks when: `free` (each agent at its own rate), or the simulator's fsync/ssync/async.
+
+    k: Definition 8's bound. With `free` it defaults to the bound the rates imply (`free_k`), and a
+    smaller one is refused unless allow_unsound_k (a study of what the detector then does).
+    """
 
     kind: str = "free"
     k: int = 1
@@ -100,6 +105,16 @@ class Schedule:
     seed: int = 0
     arrive_share: float = 0.0
     """The simulator's rule for a Move's end (sim_vehicle README, Schedules): 0 = within 0.2 m."""
+    allow_unsound_k: bool = False
+
+    def free_k(self) -> int:
+        """The k that free-running agents at these rates realize at most: ceil(T_max / T_min)
+        (flock_mav.schedule.rate_bound; docs/thesis-notes.md, free-running agents)."""
+        return free_k_bound(self.rate_spread, self.jitter, self.rate_hz)
+
+    def look_intervals_s(self) -> tuple[float, float]:
+        """[T_min, T_max] of every Look interval of a free-running agent."""
+        return free_look_intervals_s(self.rate_hz, self.rate_spread, self.jitter)
 
 
 @dataclass(frozen=True)
@@ -214,7 +229,14 @@ def parse_mission(raw: dict[str, Any], file: str = "<mission>") -> Mission:
         kind=s.choice("kind", SCHEDULES, "free"), k=s.integer("k", 1), rate_hz=s.number("rate_hz", 2.0),
         rate_spread=s.number("rate_spread", 0.0), jitter=s.number("jitter", 0.1), speedup=s.number("speedup", 1.0),
         lockstep=s.get("lockstep", bool, False), seed=s.integer("seed", 0), arrive_share=s.number("arrive_share", 0.0),
+        allow_unsound_k=s.get("allow_unsound_k", bool, False),
     )
+    if schedule.kind == "free" and "k" not in s.table:
+        with _as_mission_error(file):
+            check_rate("schedule.rate_hz", schedule.rate_hz)
+            for share in ("rate_spread", "jitter"):
+                check_share(f"schedule.{share}", getattr(schedule, share))
+        schedule = dataclasses.replace(schedule, k=schedule.free_k())
     s.done()
 
     se = top.table_of("sensing")
@@ -264,6 +286,10 @@ def _params(m: Mission, alg: Any, p: dict[str, Any]) -> Any:
             params = params_from_mapping(alg.Params, {**p, "k": m.schedule.k}, where=f"{file}: algorithm.params")
     except ParameterError as exc:
         raise MissionError(file, exc.parameter.removeprefix(f"{file}: "), exc.rule) from None
+    _check_free_k(file, m.schedule, "algorithm.params.k", getattr(params, "k", None))
+    if m.schedule.kind == "free" and getattr(params, "model", "async") != "async":
+        raise MissionError(file, "algorithm.params.model", f"free-running agents are asynchronous: must be 'async' "
+                           f"(the detector's 2k rule), got {params.model!r}")
     names = {f.name for f in dataclasses.fields(params)}
     if m.sensing.noise_m > 0 and "still_m" in names and "still_m" not in p:
         # Algorithm 1 with noise (docs/thesis-notes.md): a motionless vehicle seems to move by about
@@ -315,12 +341,25 @@ def validate_mission(m: Mission) -> None:
         check_sensing("sensing.range_m", math.inf if m.sensing.range_m is None else m.sensing.range_m,
                       "sensing.noise_m", m.sensing.noise_m)
         check_altitude("vehicles.altitude_m", m.vehicles.altitude_m)
+    _check_free_k(file, s, "schedule.k", s.k)
     with _as_mission_error(file, "vehicles."):
         starts = m.vehicles.positions()  # a random layout that cannot be placed: ParameterError("layout")
     start_field = (lambda i: f"vehicles.start[{i}]") if m.vehicles.start else (lambda i: "vehicles.spacing_m")
     with _as_mission_error(file):
         check_starts(starts, m.obstacles, VehicleSpec().radius_m, start_field, lambda k: f"obstacles[{k}]")
         check_homes(origin, thesis_to_ned(starts), start_field)
+
+
+def _check_free_k(file: str, s: Schedule, name: str, k: int | None) -> None:
+    """With free-running agents, k (and so Algorithm 1's threshold) may not be below what the rates imply."""
+    if s.kind != "free" or s.allow_unsound_k or k is None or k >= s.free_k():
+        return
+    t_min, t_max = s.look_intervals_s()
+    raise MissionError(file, name, f"is {k}, below the k = {s.free_k()} that free-running agents at rate_hz = "
+                       f"{s.rate_hz:g}, rate_spread = {s.rate_spread:g}, jitter = {s.jitter:g} can realize: "
+                       f"ceil(T_max / T_min) = ceil({t_max:.4f} / {t_min:.4f}) (Definition 8; with a smaller k "
+                       f"Algorithm 1 suspects correct robots). Leave k out to use the bound, or set "
+                       f"schedule.allow_unsound_k = true to measure what happens")
 
 
 _OVERRIDES = {"speedup": ("schedule", "speedup", "--speedup"), "lockstep": ("schedule", "lockstep", "--lockstep"),

@@ -77,7 +77,10 @@ class RealizedK:
     every other robot in i's interval just closed: one vector difference per Look.
     """
 
-    def __init__(self, n: int) -> None:
+    def __init__(self, n: int, first_intervals: bool = True) -> None:
+        self._first = first_intervals
+        """False: leave out each robot's first interval (start, L_i^1], where robots that start at
+        different times (free-running agents) count their start spread, not their rates."""
         self._total = np.zeros(n, dtype=np.int64)
         self._mark = np.zeros((n, n), dtype=np.int64)  # mark[i]: total at i's last Look
         self._worst = 0
@@ -99,7 +102,7 @@ class RealizedK:
             total[i] += 1
             seen = total - mark[i]
             seen[i] = 0  # a robot's own Looks do not bound itself
-            worst = int(seen.max())
+            worst = int(seen.max()) if self._first or total[i] > 1 else 0
             if commit:
                 mark[i] = total
             else:
@@ -109,6 +112,8 @@ class RealizedK:
         total[idx] += 1
         seen = total[None, :] - mark[idx]
         seen[np.arange(len(idx)), idx] = 0
+        if not self._first:
+            seen[total[idx] == 1] = 0
         worst = int(seen.max())
         if commit:
             mark[idx] = total
@@ -123,13 +128,14 @@ class RealizedK:
         return max(self._worst, self._close(self._group, commit=False))
 
 
-def realized_k(looks: Iterable[tuple[float, int]], n: int) -> int:
+def realized_k(looks: Iterable[tuple[float, int]], n: int, first_intervals: bool = True) -> int:
     """Largest number of Looks of any robot j in an interval (L_i^m, L_i^(m+1)] of another robot i.
 
     `looks` are (t, robot) pairs in nondecreasing t. Only closed intervals count (plus the first,
-    (start, L_i^1]); the open trailing interval after a robot's last Look does not.
+    (start, L_i^1], unless first_intervals is False); the open trailing interval after a robot's
+    last Look does not.
     """
-    tracker = RealizedK(n)
+    tracker = RealizedK(n, first_intervals)
     for t, r in looks:
         tracker.look(t, r)
     return tracker.value()
