@@ -57,6 +57,7 @@ def fly(mission: Path, seed: int, extra: dict[str, str], folder: Path) -> dict:
         "worst_detection_s": None if slowest is None else slowest["detection_time"],
         "bound_s": det["bound_activations"] * t_max, "all_within_bound": det["all_within_bound"],
         "formation_error_final_m": summary["figures"].get("formation_error_final_m"),
+        "reform_s": [c.get("reform_time") for c in run["formation"].get("reform_after_crash") or []],
         "collisions": summary["figures"].get("collisions"),
     }
 
@@ -82,7 +83,8 @@ def main() -> None:
                   f"{r['reaction_max_s']:.3f} s, false suspicions {r['false_suspicions']}, crash detected by "
                   f"{r['detected_by']}/{r['observers']}, worst {r['worst_looks']} Looks (bound {r['bound_looks']}) "
                   f"and {r['worst_detection_s']:.2f} s (bound {r['bound_s']:.2f} s), formation error final "
-                  f"{r['formation_error_final_m']:.2f} m, collisions {r['collisions']}", flush=True)
+                  f"{r['formation_error_final_m']:.2f} m, re-formed after the crash {r['reform_s']} s, "
+                  f"collisions {r['collisions']}", flush=True)
             for mk in r["mistakes"]:
                 print(f"    false suspicion: observer {mk['observer']} suspected {mk['suspect']} "
                       f"{mk['t_start']:.2f}-{mk['t_end']:.2f} s", flush=True)
