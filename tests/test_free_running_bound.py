@@ -13,7 +13,7 @@ from flock_mav.algorithms.ft.params import suspicion_threshold
 from flock_mav.errors import ParameterError
 from flock_mav.metrics import schedule_audit as sched
 from flock_mav.mission import MissionError, load_mission
-from flock_mav.schedule import RealizedK, realized_k
+from flock_mav.schedule import LOOK, MOVE, RealizedK, ScheduleEvent, realized_k
 from flock_mav.schedule.rate_bound import (
     LONG,
     SHORT,
@@ -21,6 +21,7 @@ from flock_mav.schedule.rate_bound import (
     LookRateMonitor,
     free_k_bound,
     free_look_intervals_s,
+    free_running_schedule,
     k_bound,
     still_looks_bound,
 )
@@ -245,3 +246,45 @@ def test_the_monitor_is_quiet_on_the_simulators_free_schedule_at_its_frame_toler
         assert all(mon.look(t) is None for t, x in looks if x == r)
         tighter = LookRateMonitor(t_min * 2, t_max / 2, tolerance_s=0.0)  # bounds a 40 % jitter cannot keep
         assert any(tighter.look(t) is not None for t, x in looks if x == r)
+
+
+# ---- F_T in the engine under the free schedule -------------------------------------------------
+
+def _ft_run(events, k, crash_t=None):
+    from flock_mav.algorithms.ft.params import FTParams
+    from flock_mav.lcm.cli import summary_hook
+    from flock_mav.lcm.config import CrashFault, EngineConfig
+    from flock_mav.lcm.engine import run
+
+    looks = sum(1 for e in events if e.kind == LOOK)
+    n = 1 + max(e.robot for e in events)
+    crashes = () if crash_t is None else (CrashFault(2, at_time=crash_t),)
+    cfg = EngineConfig(algorithm="ft", params=FTParams(d_m=8.0, eps_r_m=3.5, k=k, leader_step_m=0.03), n=n,
+                       model="async", k=k, schedule=tuple(events), layout="polygon", spacing_m=8.0,
+                       activations=looks, crashes=crashes, separation=False)
+    return run(cfg, summary_hook("ft")).summary
+
+
+def test_ft_with_the_derived_k_under_free_running_looks_in_the_engine():
+    k = free_k_bound(0.3, 0.4)
+    for seed in (0, 1):
+        events = free_running_schedule(6, 5.0, 0.3, 0.4, 60.0, np.random.default_rng(seed), reaction_s=0.05,
+                                       move_s=0.15)
+        s = _ft_run(events, k, crash_t=30.0)
+        ft = s["ft"]
+        assert s["realized_k"] <= k
+        assert ft["false_suspicions"] == 0 and ft["detections"] == 5 and ft["detections_missed"] == 0
+        assert ft["detection_worst_latency"] <= 2 * k + 1 and ft["formed_at_end"]
+
+
+def test_ft_with_k_2_suspects_a_slow_correct_robot_on_a_schedule_the_missions_rates_allow():
+    t_min, t_max = free_look_intervals_s(5.0, 0.3, 0.4)
+    events = []
+    for r in range(6):  # robot 0 Looks every T_max, the others every T_min just after, each Move at once and short
+        step = t_max if r == 0 else t_min
+        for m in range(int(20.0 / step)):
+            t = 0.0003 * r + m * step
+            events += [ScheduleEvent(t, LOOK, r), ScheduleEvent(t + 0.0001, MOVE, r, t + 0.0002, 1.0)]
+    events.sort(key=lambda e: (e.t, e.kind != MOVE, e.robot))
+    assert _ft_run(events, 2)["ft"]["false_suspicions"] > 0
+    assert _ft_run(events, free_k_bound(0.3, 0.4))["ft"]["false_suspicions"] == 0

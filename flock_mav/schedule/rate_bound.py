@@ -13,7 +13,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from flock_mav.errors import ParameterError
+from flock_mav.schedule.events import LOOK, MOVE, ScheduleEvent
 
 RATIO_SLACK = 1e-9
 """Relative slack on T_max / T_min before the ceiling, so an exact integer ratio is not rounded up by float error."""
@@ -68,6 +71,31 @@ LONG = "long"
 """A Look interval above T_max: the others may see this robot still for too many of their Looks."""
 SLOW_ANSWER = "slow answer"
 """A Look answered (its move sent) later than the reaction the detector's threshold allows."""
+
+
+def free_running_schedule(n: int, rate_hz: float, rate_spread: float, jitter: float, duration_s: float,
+                          rng: np.random.Generator, reaction_s: float = 0.0,
+                          move_s: float = 0.0) -> list[ScheduleEvent]:
+    """The free schedule's Looks as engine decisions (replayable by `flock_mav.lcm`): robot i at rate
+    rate_hz (1 + rate_spread u_i), each interval its period times (1 + jitter v), as the simulator
+    draws them; each Look's Move starts up to reaction_s later and lasts up to move_s, both drawn and
+    cut short to end before the robot's next Look (a CORDA cycle completes before the next Look)."""
+    free_look_intervals_s(rate_hz, rate_spread, jitter)  # validates the rates
+    if not (math.isfinite(reaction_s) and math.isfinite(move_s) and reaction_s >= 0 and move_s >= 0):
+        raise ParameterError("reaction_s, move_s", "must be finite and >= 0", (reaction_s, move_s))
+    periods = 1.0 / (rate_hz * (1.0 + rate_spread * rng.uniform(-1.0, 1.0, size=n)))
+    out: list[ScheduleEvent] = []
+    for i in range(n):
+        t = float(rng.uniform(0.0, 1.0) * periods[i])
+        while t < duration_s:
+            interval = float(periods[i] * (1.0 + jitter * rng.uniform(-1.0, 1.0)))
+            start = t + min(float(rng.uniform(0.0, reaction_s)), 0.5 * interval)
+            end = min(start + float(rng.uniform(0.0, move_s)), t + 0.99 * interval)
+            out.append(ScheduleEvent(t, LOOK, i))
+            out.append(ScheduleEvent(start, MOVE, i, end, 1.0))
+            t += interval
+    # at one instant a Move goes before a Look (its robot Looked earlier), so no robot Looks twice first
+    return sorted(out, key=lambda e: (e.t, e.kind != MOVE, e.robot))
 
 
 @dataclass(frozen=True)
