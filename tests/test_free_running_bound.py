@@ -23,6 +23,7 @@ from flock_mav.schedule.rate_bound import (
     free_look_intervals_s,
     free_running_schedule,
     k_bound,
+    reaction_bound_s,
     still_looks_bound,
 )
 from sim_vehicle.config import Schedule as SimSchedule
@@ -53,6 +54,9 @@ def test_the_free_running_missions_rates_imply_k_5():
     assert free_k_bound(0.0, 0.0) == 1 and free_k_bound(0.0, 0.1) == 2
     assert k_bound(0.1, 0.2) == 2 and k_bound(0.1, 0.2000001) == 3  # an exact ratio is not rounded up
     assert still_looks_bound(t_min, t_max, 0.0) == 5 and still_looks_bound(t_min, t_max, t_max) == 9
+    a = reaction_bound_s(t_min, t_max, 10)
+    assert a == pytest.approx(10 * t_min - t_max) and still_looks_bound(t_min, t_max, a * 0.999) == 10
+    assert still_looks_bound(t_min, t_max, a * 1.001) == 11
     for bad in ((0.0, 1.0), (0.2, 0.1), (float("nan"), 1.0)):
         with pytest.raises(ParameterError):
             k_bound(*bad)

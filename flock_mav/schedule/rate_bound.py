@@ -73,6 +73,13 @@ SLOW_ANSWER = "slow answer"
 """A Look answered (its move sent) later than the reaction the detector's threshold allows."""
 
 
+def reaction_bound_s(t_min_s: float, t_max_s: float, threshold: int) -> float:
+    """The longest reaction (Look to the vehicle moving) under which an observer sees a correct robot
+    unchanged at most `threshold` times: threshold T_min - T_max (still_looks_bound's inverse)."""
+    k_bound(t_min_s, t_max_s)
+    return threshold * t_min_s - t_max_s
+
+
 def free_running_schedule(n: int, rate_hz: float, rate_spread: float, jitter: float, duration_s: float,
                           rng: np.random.Generator, reaction_s: float = 0.0,
                           move_s: float = 0.0) -> list[ScheduleEvent]:
