@@ -236,7 +236,8 @@ def parse_mission(raw: dict[str, Any], file: str = "<mission>") -> Mission:
             check_rate("schedule.rate_hz", schedule.rate_hz)
             for share in ("rate_spread", "jitter"):
                 check_share(f"schedule.{share}", getattr(schedule, share))
-        schedule = dataclasses.replace(schedule, k=schedule.free_k())
+        with _as_mission_error(file, "schedule."):
+            schedule = dataclasses.replace(schedule, k=schedule.free_k())
     s.done()
 
     se = top.table_of("sensing")
@@ -352,10 +353,14 @@ def validate_mission(m: Mission) -> None:
 
 def _check_free_k(file: str, s: Schedule, name: str, k: int | None) -> None:
     """With free-running agents, k (and so Algorithm 1's threshold) may not be below what the rates imply."""
-    if s.kind != "free" or s.allow_unsound_k or k is None or k >= s.free_k():
+    if s.kind != "free" or s.allow_unsound_k or k is None:
+        return
+    with _as_mission_error(file, "schedule."):
+        bound = s.free_k()
+    if k >= bound:
         return
     t_min, t_max = s.look_intervals_s()
-    raise MissionError(file, name, f"is {k}, below the k = {s.free_k()} that free-running agents at rate_hz = "
+    raise MissionError(file, name, f"is {k}, below the k = {bound} that free-running agents at rate_hz = "
                        f"{s.rate_hz:g}, rate_spread = {s.rate_spread:g}, jitter = {s.jitter:g} can realize: "
                        f"ceil(T_max / T_min) = ceil({t_max:.4f} / {t_min:.4f}) (Definition 8; with a smaller k "
                        f"Algorithm 1 suspects correct robots). Leave k out to use the bound, or set "
