@@ -172,9 +172,20 @@ class FreeSchedule:
         self._jitter = s.jitter
         self._rng = rng
         self.next_us = (rng.uniform(0.0, 1.0, size=n) * self.period_us).astype(np.int64)
+        self.started = False
 
     def due(self, now_us: int, eligible: Callable[[int], bool], tracker: CycleTracker) -> list[int]:
-        """Vehicles to activate now: timer due and eligible (an ineligible one retries a period later)."""
+        """Vehicles to activate now: timer due and eligible (an ineligible one retries a period later).
+
+        No vehicle Looks before every live one is eligible: the timers then start together, each within
+        one period, so even the first Look intervals keep the k-bound (docs/thesis-notes.md, free-running)."""
+        if not self.started:
+            live = np.flatnonzero(self.next_us != np.iinfo(np.int64).max)
+            if not len(live) or not all(eligible(int(i)) for i in live):
+                return []
+            self.started = True
+            self.next_us[live] = now_us + (self._rng.uniform(0.0, 1.0, size=len(live))
+                                           * self.period_us[live]).astype(np.int64)
         out = []
         for i in np.flatnonzero(self.next_us <= now_us):
             if eligible(int(i)):

@@ -45,6 +45,29 @@ def free_looks(n: int, rate_hz: float, spread: float, jitter: float, seed: int, 
     return out
 
 
+def test_no_vehicle_looks_before_every_live_one_is_eligible_then_all_start_within_a_period():
+    """Vehicles reach mission altitude at different times: were each to start Looking on its own, an early
+    one would Look many times before a late one's first Look, beyond the k the rates imply."""
+    s = SimSchedule(model="free", rate_hz=5.0, rate_spread=0.3, jitter=0.4)
+    fs = FreeSchedule(4, s, np.random.default_rng(3))
+    fs.retire(3)  # crashed before the start: not waited for
+    ready_at_us = {0: 0, 1: 200_000, 2: 3_000_000}
+    first: dict[int, int] = {}
+    looks = []
+    for now_us in range(0, 10_000_000, 20_000):
+        def eligible(i: int, now_us: int = now_us) -> bool:
+            return now_us >= ready_at_us.get(i, 0)
+
+        for i in fs.due(now_us, eligible, None):  # type: ignore[arg-type]
+            fs.activated(i, now_us)
+            first.setdefault(i, now_us)
+            looks.append((now_us / 1e6, i))
+    assert sorted(first) == [0, 1, 2]
+    assert min(first.values()) >= 3_000_000
+    assert max(first.values()) - 3_000_000 <= max(fs.period_us[:3]) + 20_000
+    assert realized_k(looks, 3) <= free_k_bound(0.3, 0.4)
+
+
 # ---- the formula -------------------------------------------------------------------------------
 
 def test_the_free_running_missions_rates_imply_k_5():

@@ -95,7 +95,7 @@ def test_obstacles_give_their_nearest_point_within_range():
 def test_snapshots_over_the_wire_in_parts_with_crashed_vehicles_frozen():
     cfg = SimConfig(count=40, start="hover", schedule=Schedule(rate_hz=2.0))
     h = CoreHarness(cfg)
-    agents = InProcessAgents(h, [0, 5], lambda own, robots: tuple(own))
+    agents = InProcessAgents(h, list(range(40)), lambda own, robots: tuple(own))  # the free schedule waits for all
     h.core.crash(7)
     frozen = h.core.fleet.local_ne(7).copy()
     agents.run(3.0)
