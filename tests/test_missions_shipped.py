@@ -30,9 +30,9 @@ def test_shipped_mission_meets_its_criteria(mission, tmp_path):
     assert p.returncode == 0 and summary["ok"], f"{failed}\n{p.stdout[-3000:]}\n{p.stderr[-2000:]}\n{diagnosis(out)}"
     assert (out / "metrics.json").exists() and (out / "world.tlog").stat().st_size > 0
     if mission.stem == "free-running":
-        # the realistic case is measured, not promised: both figures are reported
-        assert summary["figures"]["realized_k_simulator"] is not None
-        assert summary["figures"]["false_suspicions"] is not None
+        # k derived from the rates (docs/thesis-notes.md): the realized k stays within it, no false suspicion
+        assert summary["figures"]["realized_k_simulator"] <= summary["figures"]["assumed_k"]
+        assert summary["figures"]["false_suspicions"] == 0
 
 
 def diagnosis(out: Path) -> str:
