@@ -62,16 +62,17 @@ class Lifeline:
                 os.close(fd)
 
 
-def watch_parent(grace_s: float = GRACE_S) -> bool:
-    """In a child started with `Lifeline.popen_kwargs`: end this process when the parent dies.
+def watch_parent(grace_s: float = GRACE_S) -> int | None:
+    """In a child started on a `Lifeline`: end this process when the parent dies.
 
-    Returns False (and does nothing) when this process was not started on a lifeline."""
+    Returns the pid of the parent the child was started by (which may be dead already: compare it with
+    `os.getppid()`), or None (and does nothing) when this process was not started on a lifeline."""
     value = os.environ.pop(ENV_VAR, "")
     fd_text, _, pid_text = value.partition(":")
     if not (fd_text.isdigit() and pid_text.isdigit()):
-        return False
+        return None
     _watch(int(fd_text), int(pid_text), grace_s)
-    return True
+    return int(pid_text)
 
 
 def _watch(fd: int, parent_pid: int, grace_s: float) -> None:

@@ -14,6 +14,8 @@ import threading
 import time
 from pathlib import Path
 
+from flock_mav import procfs
+
 MISSION = """
 name = "slice"
 duration_s = {duration}
@@ -41,44 +43,19 @@ def write_mission(folder: Path, duration: float = 6, faults: str = "") -> Path:
     return p
 
 
-def alive(pid: int) -> bool:
-    """True while `pid` exists and is not a zombie."""
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
-    except FileNotFoundError:
-        return False
-
-
-def children_of(pid: int) -> list[int]:
-    """Live processes whose parent is `pid`."""
-    out = []
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                stat = (entry / "stat").read_text()
-            except OSError:
-                continue
-            if int(stat.rsplit(")", 1)[1].split()[1]) == pid and alive(int(entry.name)):
-                out.append(int(entry.name))
-    return out
-
-
-def cmdline(pid: int) -> str:
-    """The command line of `pid` ('' once it is gone)."""
-    try:
-        return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
-    except OSError:
-        return ""
+alive = procfs.alive
+cmdline = procfs.cmdline
 
 
 class RunProc:
     """`flock-mav run MISSION --out OUT [extra]` in the background."""
 
-    def __init__(self, mission: Path, out: Path, *extra: str) -> None:
+    def __init__(self, mission: Path, out: Path, *extra: str, nohup: bool = False) -> None:
+        """`nohup`: started as `nohup flock-mav run ...` (SIGHUP ignored from the start; same pid)."""
         self.out = out
-        self.proc = subprocess.Popen([sys.executable, "-m", "flock_mav", "run", str(mission), "--out", str(out),
-                                      *extra], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        self.proc = subprocess.Popen([*(["nohup"] if nohup else []), sys.executable, "-m", "flock_mav", "run",
+                                      str(mission), "--out", str(out), *extra], stdin=subprocess.DEVNULL,
+                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         self.lines: list[str] = []
         self._q: queue.Queue[str | None] = queue.Queue()
         self._seen: set[int] = set()
@@ -117,7 +94,7 @@ class RunProc:
 
     def children(self) -> list[int]:
         """The runner's live children now (every one seen is remembered for cleanup)."""
-        kids = children_of(self.proc.pid)
+        kids = procfs.children(self.proc.pid)
         self._seen.update(kids)
         return kids
 

@@ -90,9 +90,9 @@ def test_a_process_not_started_on_a_lifeline_does_nothing(monkeypatch):
     from flock_mav.lifeline import ENV_VAR, watch_parent
 
     monkeypatch.delenv(ENV_VAR, raising=False)
-    assert watch_parent() is False
+    assert watch_parent() is None
     monkeypatch.setenv(ENV_VAR, "garbage")
-    assert watch_parent() is False
+    assert watch_parent() is None
 
 
 MISSION = """

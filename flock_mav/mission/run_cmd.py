@@ -14,9 +14,9 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from flock_mav.mission.interrupts import SignalLog
 from flock_mav.mission.runner import METRICS_FILE, SUMMARY_FILE, RunState, run_mission
 from flock_mav.mission.spec import Mission, speedup_arg
+from flock_mav.signals import StopSignals
 
 NOT_FLOWN = "nothing flew"
 """The value of every criterion of a run that ended before the handover."""
@@ -239,7 +239,7 @@ def write_json_atomic(path: Path, doc: Any, **dumps: Any) -> None:
     os.replace(tmp, path)
 
 
-def finish(mission: Mission, state: RunState, signals: SignalLog | None = None) -> dict[str, Any]:
+def finish(mission: Mission, state: RunState, signals: StopSignals | None = None) -> dict[str, Any]:
     """After the flight: review the run folder, write metrics.json and summary.json (`signals`: the
     stop signals, recorded until the summary is written)."""
     reviewed = None
@@ -263,7 +263,7 @@ def fly_and_finish(path: str | Path, out_dir: str | Path | None, progress: Calla
                    speedup: float | None = None, overwrite: bool = False) -> tuple[dict[str, Any], RunState]:
     """Fly a mission file and write its metrics.json and summary.json; every stop signal from the start
     to the written summary is recorded, none cuts the review or the summary short."""
-    with SignalLog() as signals:
+    with StopSignals() as signals:
         mission, state = run_mission(path, out_dir, progress, speedup=speedup, overwrite=overwrite,
                                      signals=signals)
         return finish(mission, state, signals), state

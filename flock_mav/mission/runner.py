@@ -24,10 +24,10 @@ from flock_mav.errors import FlockMavError
 from flock_mav.mission import live as live_figures
 from flock_mav.mission.control import AsyncSimControl, ControlError
 from flock_mav.mission.gcs import GroundStation
-from flock_mav.mission.interrupts import SignalLog
 from flock_mav.mission.processes import Child, Supervisor
 from flock_mav.mission.spec import Fault, Mission, load_mission, with_overrides
 from flock_mav.mission.world import path_latlon, world_document, write_toml
+from flock_mav.signals import StopSignals
 
 READY_TIMEOUT_S = 30.0
 STATUS_PERIOD_S = 1.0
@@ -111,7 +111,7 @@ class MissionRunner:
 
     def __init__(self, mission: Mission, out_dir: Path, progress: Callable[[str], None] = print,
                  speedup: float | None = None, lockstep: bool | None = None,
-                 signals: SignalLog | None = None) -> None:
+                 signals: StopSignals | None = None) -> None:
         self.m = mission
         self.out = out_dir
         self.progress = progress
@@ -234,10 +234,10 @@ class MissionRunner:
         """Run the whole mission; the run folder is complete whatever happens."""
         with contextlib.ExitStack() as stack:
             if self.signals is None:
-                self.signals = stack.enter_context(SignalLog())
+                self.signals = stack.enter_context(StopSignals())
             return await self._fly(self.signals)
 
-    async def _fly(self, signals: SignalLog) -> RunState:
+    async def _fly(self, signals: StopSignals) -> RunState:
         wall0 = time.monotonic()
         loop = asyncio.get_running_loop()
         signals.watch(loop, self._stop)
@@ -391,7 +391,7 @@ def _tail(path: Path, lines: int = 5) -> str:
 
 def run_mission(path: str | Path, out_dir: str | Path | None = None, progress: Callable[[str], None] = print,
                 speedup: float | None = None, overwrite: bool = False,
-                signals: SignalLog | None = None) -> tuple[Mission, RunState]:
+                signals: StopSignals | None = None) -> tuple[Mission, RunState]:
     """Load, validate and fly a mission file (nothing starts if the file is invalid or the run folder
     is a used one and `overwrite` is not given)."""
     mission = with_overrides(load_mission(path), speedup=speedup)

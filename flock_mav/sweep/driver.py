@@ -21,9 +21,9 @@ from pathlib import Path
 from typing import Any, Protocol, TextIO
 
 from flock_mav.errors import FlockMavError
+from flock_mav.signals import StopSignals
 from flock_mav.sweep.expand import RunSpec, expand, plan_hash
 from flock_mav.sweep.progress import Progress, format_duration, status_stream
-from flock_mav.sweep.signals import StopSignals
 from flock_mav.sweep.spec import Sweep
 from flock_mav.sweep.table import ResultsTable
 

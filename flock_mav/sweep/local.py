@@ -27,9 +27,9 @@ from pathlib import Path
 from typing import Any
 
 from flock_mav.lifeline import Lifeline
+from flock_mav.signals import StopSignals
 from flock_mav.sweep.execute import MISSION_TIMEOUT_MARGIN_S, execute_run, failed_row, preload
 from flock_mav.sweep.expand import RunSpec
-from flock_mav.sweep.signals import StopSignals
 
 POLL_S = 0.5
 STOP_GRACE_S = 10.0

@@ -20,10 +20,10 @@ import time
 from pathlib import Path
 from typing import Any
 
+from flock_mav import signals
 from flock_mav.errors import FlockMavError
 from flock_mav.lifeline import Lifeline
 from flock_mav.mission.spec import Mission, MissionError, parse_mission
-from flock_mav.sweep import signals
 from flock_mav.sweep.collect import mission_columns, review_columns
 from flock_mav.sweep.expand import RunSpec
 from flock_mav.sweep.spec import SweepError, unflatten

@@ -34,10 +34,10 @@ from typing import Any
 
 from flock_mav.errors import FlockMavError
 from flock_mav.lifeline import Lifeline
+from flock_mav.signals import StopSignals
 from flock_mav.sweep.execute import MISSION_TIMEOUT_MARGIN_S, execute_run, failed_row
 from flock_mav.sweep.expand import RunSpec
 from flock_mav.sweep.ray_reaper import END, MARK_ENV, TERM_GRACE_S
-from flock_mav.sweep.signals import StopSignals
 
 RAY_MISSING = "the Ray backend needs Ray, an optional extra: pip install 'flock-mav[ray]'"
 SINGLE_MACHINE_ENV = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"

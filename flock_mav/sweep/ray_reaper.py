@@ -2,8 +2,10 @@
 
 Ray starts the instance's processes itself (GCS, raylet, agents, workers), so they cannot be put on the
 sweep's lifeline, and Ray leaves some of them running for about a minute after its driver is killed.
-This process is on the sweep's lifeline. While the sweep lives it notes, every `SNAPSHOT_S`, the
-sweep's descendants (by parent, with their start times, so a reused pid is never taken for one). When
+This process is on the sweep's lifeline, which names the sweep's pid. While the sweep lives (is still
+this process's parent) it notes, every `SNAPSHOT_S`, the sweep's descendants (by parent, with their
+start times, so a reused pid is never taken for one); a sweep that died before the first look leaves
+nothing noted, never init's children taken for its own. When
 the sweep ends it stops every process whose environment carries `MARK_ENV` (the instance's processes
 inherit it), and unless the sweep said it ends normally (`END` on stdin) also the noted descendants
 still running (Ray's
@@ -20,10 +22,11 @@ import shutil
 import signal
 import sys
 import time
-from pathlib import Path
 
+from flock_mav import procfs
 from flock_mav.lifeline import watch_parent
-from flock_mav.sweep.signals import StopSignals
+from flock_mav.procfs import Proc
+from flock_mav.signals import StopSignals
 
 MARK_ENV = "FLOCK_MAV_RAY_INSTANCE"
 TERM_GRACE_S = 3.0
@@ -31,66 +34,38 @@ SNAPSHOT_S = 1.0
 END = b"end\n"
 """Written on the watch's stdin by a sweep that ends normally, before it closes the lifeline."""
 
-Proc = tuple[int, str]
-"""A process: pid and start time (clock ticks after boot)."""
+
+def note(noted: set[Proc], table: procfs.Table, sweep: int, parent_now: int, own: int) -> set[Proc]:
+    """The noted processes still running, and, only while the sweep is still our parent (checked after
+    `table` was read, so the table's children of `sweep` are the sweep's own), its descendants in `table`.
+    A dead sweep's pid may be 1 or a subreaper's by now, and its children theirs: nothing is added then."""
+    still = procfs.running(noted, table)
+    if parent_now != sweep or sweep <= 1:
+        return still
+    return still | {p for p in procfs.descendants(sweep, table) if p[0] != own}
 
 
-def _stat(pid: int) -> list[str] | None:
-    """/proc/PID/stat after the command name (state, ppid, ...), or None."""
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().rsplit(")", 1)[1].split()
-    except OSError:
-        return None
+def targets(noted: set[Proc], marked: set[Proc], ended_normally: bool, own: int, sweep: int) -> set[Proc]:
+    """What to stop when the sweep has ended: the instance's marked processes, and unless the sweep said
+    it ends normally the descendants noted while it lived; never this process or the sweep."""
+    chosen = marked if ended_normally else noted | marked
+    return {p for p in chosen if p[0] not in (own, sweep) and p[0] > 1}
 
 
-def _living() -> dict[int, list[str]]:
-    procs = {}
-    for entry in os.listdir("/proc"):
-        if entry.isdigit() and (st := _stat(int(entry))) is not None and st[0] != "Z":
-            procs[int(entry)] = st
-    return procs
-
-
-def descendants(root: int) -> set[Proc]:
-    """The living descendants of `root`, by parent chains."""
-    children: dict[int, list[int]] = {}
-    procs = _living()
-    for pid, st in procs.items():
-        children.setdefault(int(st[1]), []).append(pid)
-    found: set[Proc] = set()
-    todo = [root]
-    while todo:
-        for pid in children.get(todo.pop(), []):
-            found.add((pid, procs[pid][19]))
-            todo.append(pid)
-    return found
-
-
-def marked(mark: str) -> set[Proc]:
+def marked(mark: str, table: procfs.Table | None = None) -> set[Proc]:
     """The living processes whose environment holds MARK_ENV=mark."""
-    needle = f"\0{MARK_ENV}={mark}\0".encode()
-    found = set()
-    for pid, st in _living().items():
-        with contextlib.suppress(OSError):
-            if needle in b"\0" + Path(f"/proc/{pid}/environ").read_bytes():
-                found.add((pid, st[19]))
-    return found
-
-
-def _alive(procs: set[Proc]) -> set[Proc]:
-    living = _living()
-    return {(pid, start) for pid, start in procs if pid in living and living[pid][19] == start}
+    table = procfs.snapshot() if table is None else table
+    return {(pid, e.start) for pid, e in table.items() if procfs.environ(pid).get(MARK_ENV) == mark}
 
 
 def reap(procs: set[Proc], temp_dir: str) -> None:
     """Stop `procs` (SIGTERM, SIGKILL after TERM_GRACE_S) and remove temp_dir."""
     for sig, wait_s in ((signal.SIGTERM, TERM_GRACE_S), (signal.SIGKILL, 0.0)):
-        for pid, _ in _alive(procs):
+        for pid, _ in procfs.running(procs):
             with contextlib.suppress(ProcessLookupError, PermissionError):
                 os.kill(pid, sig)
         deadline = time.monotonic() + wait_s
-        while time.monotonic() < deadline and _alive(procs):
+        while time.monotonic() < deadline and procfs.running(procs):
             time.sleep(0.1)
     shutil.rmtree(temp_dir, ignore_errors=True)
 
@@ -109,16 +84,16 @@ def main(argv: list[str]) -> int:
     (temp_dir,) = argv
     stop = StopSignals()  # only records: whichever thread the signal lands on, the loop below acts
     stop.install()
-    sweep = os.getppid()
-    if not watch_parent():
+    sweep = watch_parent()  # the pid the sweep had when it started us, not whoever is our parent now
+    if sweep is None or sweep <= 1:
         return 2
+    own = os.getpid()
     noted: set[Proc] = set()
     while stop.received is None:
-        noted = _alive(noted) | descendants(sweep)
+        table = procfs.snapshot()
+        noted = note(noted, table, sweep, os.getppid(), own)
         select.select([stop], [], [], SNAPSHOT_S)
-    if _read_ready() == END:  # a normal end: the sweep's other children are its own business
-        noted = set()
-    reap({(pid, start) for pid, start in noted | marked(temp_dir) if pid not in (os.getpid(), sweep)}, temp_dir)
+    reap(targets(noted, marked(temp_dir), _read_ready() == END, own, sweep), temp_dir)
     return 0
 
 
