@@ -33,7 +33,9 @@ from flock_mav.sweep.expand import RunSpec
 
 POLL_S = 0.5
 STOP_GRACE_S = 10.0
-"""How long a stopped worker gets between SIGTERM and SIGKILL."""
+"""How long stopped workers get between SIGTERM and SIGKILL (one grace for all of them)."""
+KILL_WAIT_S = 5.0
+"""How long a SIGKILLed worker gets to be reaped."""
 
 Row = dict[str, Any]
 
@@ -117,8 +119,7 @@ class LocalPool:
                         if reported or stop.received is None:  # a worker's death may be the stop's doing
                             emit(row)
         except BaseException:
-            for a in active:
-                _stop(a.process)
+            _stop(a.process for a in active)
             raise
         finally:
             lifeline.close()
@@ -143,7 +144,7 @@ class LocalPool:
             except (EOFError, OSError):
                 row = None
             a.process.join(STOP_GRACE_S)
-            _stop(a.process)
+            _stop([a.process])
             a.conn.close()
             if row is not None:
                 return row, True
@@ -157,7 +158,7 @@ class LocalPool:
             if a.spec.kind == "mission":
                 limit += MISSION_TIMEOUT_MARGIN_S
             if elapsed > limit:
-                _stop(a.process)
+                _stop([a.process])
                 a.conn.close()
                 return failed_row(a.spec, "timeout", f"the run ran longer than timeout_s = {limit:g} s and was "
                                   "stopped", elapsed, "local"), False
@@ -172,12 +173,16 @@ def _death(process: Any) -> str:
     return f"the worker process exited with code {code} before reporting"
 
 
-def _stop(process: Any) -> None:
-    """SIGTERM the worker's process group, SIGKILL it after STOP_GRACE_S (only while the worker is
-    not yet reaped, so its pid, which is the group's id, cannot belong to anyone else)."""
-    for sig, grace in ((signal.SIGTERM, STOP_GRACE_S), (signal.SIGKILL, 5.0)):
-        if process.pid is None or not process.is_alive():
-            return
-        with contextlib.suppress(ProcessLookupError, PermissionError):
-            os.killpg(process.pid, sig)
-        process.join(grace)
+def _stop(processes: Iterable[Any]) -> None:
+    """SIGTERM every worker's process group at once, SIGKILL those left after one shared STOP_GRACE_S
+    (only while a worker is not yet reaped, so its pid, which is the group's id, cannot belong to anyone
+    else)."""
+    workers = list(processes)
+    for sig, grace in ((signal.SIGTERM, STOP_GRACE_S), (signal.SIGKILL, KILL_WAIT_S)):
+        left = [p for p in workers if p.pid is not None and p.is_alive()]
+        for p in left:
+            with contextlib.suppress(ProcessLookupError, PermissionError):
+                os.killpg(p.pid, sig)
+        deadline = time.monotonic() + grace
+        for p in left:
+            p.join(max(0.0, deadline - time.monotonic()))
