@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import tempfile
 import time
@@ -20,21 +19,9 @@ from pathlib import Path
 
 from flock_mav.mission.control import SimControl
 from flock_mav.mission.processes import Supervisor
+from flock_mav.procfs import cpu_s, rss_mb
 
 RATE_HZ = 10.0
-PAGE = os.sysconf("SC_PAGE_SIZE")
-TICKS = os.sysconf("SC_CLK_TCK")
-
-
-def _cpu_s(pid: int) -> float:
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / TICKS
-
-
-def _rss_mb(pid: int) -> float:
-    return int(Path(f"/proc/{pid}/statm").read_text().split()[1]) * PAGE / 1e6
-
-
 def fly(n: int, seconds: float, lockstep: bool = False) -> dict[str, float]:
     """Start a simulator and n agents, let them flock `seconds` of wall time, measure, stop all."""
     sup = Supervisor()
@@ -69,13 +56,13 @@ def fly(n: int, seconds: float, lockstep: bool = False) -> dict[str, float]:
             startup_s = time.monotonic() - t_start
             time.sleep(2.0)
             s0, w0 = control.request("status"), time.monotonic()
-            cpu0 = {a.popen.pid: _cpu_s(a.popen.pid) for a in agents}
-            sim_cpu0 = _cpu_s(sim.popen.pid)
+            cpu0 = {a.popen.pid: cpu_s(a.popen.pid) for a in agents}
+            sim_cpu0 = cpu_s(sim.popen.pid)
             time.sleep(seconds)
             s1, w1 = control.request("status"), time.monotonic()
             wall = w1 - w0
-            cpu = [_cpu_s(a.popen.pid) - cpu0[a.popen.pid] for a in agents]
-            rss = [_rss_mb(a.popen.pid) for a in agents]
+            cpu = [cpu_s(a.popen.pid) - cpu0[a.popen.pid] for a in agents]
+            rss = [rss_mb(a.popen.pid) for a in agents]
             sim_t = s1["t_s"] - s0["t_s"]
             acts = s1["activations"] - s0["activations"]
             control.close()
@@ -83,7 +70,7 @@ def fly(n: int, seconds: float, lockstep: bool = False) -> dict[str, float]:
                 "n": n, "wall_s": wall, "startup_s": startup_s, "realtime_factor": sim_t / wall,
                 "activations_per_s": acts / wall, "asked_per_s": n * RATE_HZ * sim_t / wall,
                 "agent_cpu_share": sum(cpu) / len(cpu) / wall, "agent_rss_mb": sum(rss) / len(rss),
-                "sim_cpu_share": (_cpu_s(sim.popen.pid) - sim_cpu0) / wall,
+                "sim_cpu_share": (cpu_s(sim.popen.pid) - sim_cpu0) / wall,
             }
         finally:
             sup.stop_all()

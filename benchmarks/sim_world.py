@@ -23,6 +23,7 @@ import sys
 import time
 
 from flock_mav.lifeline import Lifeline
+from flock_mav.procfs import cpu_s
 from flock_mav.protocol import codec
 from flock_mav.protocol.dialect import mavlink as M
 from sim_vehicle.config import Schedule, SimConfig
@@ -120,12 +121,6 @@ print(got, bad, cpu, flush=True)
 """
 
 
-def _cpu_s(pid: int) -> float:
-    with open(f"/proc/{pid}/stat") as f:
-        fields = f.read().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
 def udp_run(n: int, wall_s: float) -> dict[str, float]:
     """Real time with a client process on every link: the sim's factor, CPU, messages delivered."""
     with SimProcess(["--count", str(n), "--speedup", "1", "--start", "hover", "--bind", "127.0.0.1"]) as sim:
@@ -135,10 +130,10 @@ def udp_run(n: int, wall_s: float) -> dict[str, float]:
                                   text=True, pass_fds=lifeline.pass_fds, env=lifeline.env())  # fmt: skip
         time.sleep(1.0)  # let the client register everywhere
         s0 = sim.control("status")
-        cpu0, t0 = _cpu_s(sim.proc.pid), time.monotonic()
+        cpu0, t0 = cpu_s(sim.proc.pid), time.monotonic()
         time.sleep(wall_s - 2.0)
         s1 = sim.control("status")
-        cpu1, t1 = _cpu_s(sim.proc.pid), time.monotonic()
+        cpu1, t1 = cpu_s(sim.proc.pid), time.monotonic()
         out = client.communicate(timeout=wall_s + 30)[0].split()
         lifeline.close()
         assert sim.alive()

@@ -2,9 +2,9 @@
 
 Flies `missions/ft-async-crash.toml` (7 vehicles, two crashes) with `duration_s` raised to `--sim-s`
 (default 3600), through `flock-mav run` as a user would, and samples every process of the run
-(simulator, agents, MAVSDK's server, the runner) from /proc every `--every` wall seconds. Prints the
-resident memory of each kind of process at the start of the flight, at its middle and at its end, the
-growth per simulated hour, the CPU share, and how long the run folder's logs are.
+(simulator, agents, the runner with MAVSDK's in-process server) from /proc every `--every` wall
+seconds. Prints the resident memory of each kind of process at the start of the flight, at its middle
+and at its end, the growth per simulated hour, the CPU share, and how long the run folder's logs are.
 
     python benchmarks/soak.py [--sim-s 3600] [--every 10] [--keep DIR]
 """
@@ -22,15 +22,14 @@ import time
 import tomllib
 from pathlib import Path
 
-from _procstat import cpu_s, descendants, rss_mb
-
 from flock_mav.lifeline import Lifeline
+from flock_mav.procfs import cmdline, cpu_s, descendants, rss_mb
 from flock_mav.sweep.toml_write import dumps
 
 ROOT = Path(__file__).resolve().parent.parent
 MISSION = ROOT / "missions" / "ft-async-crash.toml"
-KINDS = (("sim", re.compile(r"-m sim_vehicle\b")), ("agent", re.compile(r"-m flock_mav\.agent\b")),
-         ("mavsdk_server", re.compile(r"mavsdk_server")))
+KINDS = (("sim", re.compile(r"-m sim_vehicle\b")), ("agent", re.compile(r"-m flock_mav\.agent\b")))
+"""The processes of a run below the runner (MAVSDK 4's server runs inside the runner, in-process)."""
 
 
 def _kind(cmdline: str) -> str:
@@ -40,7 +39,8 @@ def _kind(cmdline: str) -> str:
 def _sample(runner_pid: int) -> dict[int, tuple[str, float, float]]:
     """pid -> (kind, RSS MB, CPU s) for the runner and everything below it."""
     out = {}
-    for pid, cmd in {runner_pid: "runner", **descendants(runner_pid)}.items():
+    below = {pid: cmdline(pid) for pid, _ in descendants(runner_pid)}
+    for pid, cmd in {runner_pid: "runner", **below}.items():
         try:
             out[pid] = ("runner" if pid == runner_pid else _kind(cmd), rss_mb(pid), cpu_s(pid))
         except (OSError, ValueError, IndexError):
@@ -117,7 +117,7 @@ def _report(samples: list[tuple[float, dict[int, tuple[str, float, float]]]], sp
     sim_hours = (t1 - t0) * speedup / 3600
     print(f"\nflight sampled over {t1 - t0:.0f} wall s = {(t1 - t0) * speedup:.0f} sim s ({len(samples)} samples)")
     print(f"{'process':<14} {'n':>3} {'RSS start':>10} {'middle':>8} {'end':>8} {'growth/sim h':>13} {'CPU':>7}")
-    for kind in ("sim", "agent", "mavsdk_server", "runner"):
+    for kind in (*(name for name, _ in KINDS), "runner"):
         pids = [pid for pid, (k, _, _) in last.items() if k == kind and pid in first]
         if not pids:
             continue

@@ -92,9 +92,14 @@ def descendants(root: int, table: Table | None = None) -> set[Proc]:
 
 
 def running(procs: Iterable[Proc], table: Table | None = None) -> set[Proc]:
-    """Those of `procs` still alive (the same processes: same pid and start time)."""
-    table = snapshot() if table is None else table
-    return {(pid, start) for pid, start in procs if pid in table and table[pid].start == start}
+    """Those of `procs` still alive (the same processes: same pid and start time), in `table` (default:
+    each one read now)."""
+    found = set()
+    for pid, start in procs:
+        e = entry(pid) if table is None else table.get(pid)
+        if e is not None and e.start == start:
+            found.add((pid, start))
+    return found
 
 
 def argv(pid: int) -> list[str]:

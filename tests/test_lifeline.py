@@ -7,9 +7,10 @@ import subprocess
 import sys
 import textwrap
 import time
-from pathlib import Path
 
 import pytest
+
+from flock_mav import procfs
 
 # A child that stops cleanly on SIGTERM (writes a file), or ignores it to test the grace period.
 CHILD = textwrap.dedent("""
@@ -20,7 +21,8 @@ CHILD = textwrap.dedent("""
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
     else:
         signal.signal(signal.SIGTERM, lambda *a: stop.append(1))
-    assert watch_parent(grace_s=1.0)
+    import os
+    assert watch_parent(grace_s=1.0) == os.getppid()  # the parent it names
     while not stop:
         time.sleep(0.05)
     open(sys.argv[1], "w").write("clean stop")
@@ -47,22 +49,14 @@ PARENT = textwrap.dedent("""
 """)
 
 
-def _alive(pid: int) -> bool:
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
-    except FileNotFoundError:
-        return False
-
-
 def _wait_gone(pids: list[int], timeout_s: float) -> float:
     t0 = time.monotonic()
-    while any(_alive(p) for p in pids):
+    while any(procfs.alive(p) for p in pids):
         if time.monotonic() - t0 > timeout_s:
             for p in pids:
-                if _alive(p):
+                if procfs.alive(p):
                     os.kill(p, signal.SIGKILL)
-            pytest.fail(f"children {[p for p in pids if _alive(p)]} outlived their parent by {timeout_s} s")
+            pytest.fail(f"children {[p for p in pids if procfs.alive(p)]} outlived their parent by {timeout_s} s")
         time.sleep(0.05)
     return time.monotonic() - t0
 
@@ -74,7 +68,7 @@ def test_children_end_when_their_parent_is_killed(tmp_path, mode):
     try:
         pids = json.loads(parent.stdout.readline())
         time.sleep(0.5)
-        assert all(_alive(p) for p in pids)
+        assert all(procfs.alive(p) for p in pids)
     finally:
         parent.kill()
         parent.wait()
@@ -112,19 +106,6 @@ speedup = 1
 """
 
 
-def _children_of(pid: int) -> list[int]:
-    out = []
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                stat = (entry / "stat").read_text()
-            except OSError:
-                continue
-            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
-                out.append(int(entry.name))
-    return out
-
-
 @pytest.mark.parametrize("how", [signal.SIGKILL, signal.SIGHUP])
 def test_a_killed_or_hung_up_runner_leaves_no_simulator_or_agent(tmp_path, how):
     mission = tmp_path / "m.toml"
@@ -134,7 +115,7 @@ def test_a_killed_or_hung_up_runner_leaves_no_simulator_or_agent(tmp_path, how):
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         deadline = time.monotonic() + 60
-        while len(kids := [p for p in _children_of(runner.pid) if _alive(p)]) < 3:  # simulator + 2 agents
+        while len(kids := procfs.children(runner.pid)) < 3:  # simulator + 2 agents
             assert time.monotonic() < deadline, "the runner never started its simulator and agents"
             assert runner.poll() is None, "the runner ended early"
             time.sleep(0.1)
@@ -163,7 +144,7 @@ def test_a_killed_test_process_leaves_no_simulator_of_sim_process():
     """)], stdout=subprocess.PIPE, text=True)
     try:
         pid = int(starter.stdout.readline())
-        assert _alive(pid)
+        assert procfs.alive(pid)
     finally:
         starter.kill()
         starter.wait()

@@ -2,10 +2,12 @@
 mission runner (simulator, agent processes, MAVSDK), each on ports of its own, their summary.json and
 review's metrics as the rows."""
 
+import contextlib
 import json
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -94,3 +96,30 @@ def test_a_retried_run_flies_again_in_its_own_used_run_folder(tmp_path):
     assert again.returncode == 0, again.stdout + again.stderr
     (row,) = ResultsTable(tmp_path / "retry" / RESULTS).rows
     assert row["status"] == "ok", row["error"]
+
+
+def test_leftovers_are_the_processes_naming_the_run_folder_not_a_file_beside_it(tmp_path):
+    """A user's `tail -f .../run.log` beside the run folder `.../run` is not the run's (whole arguments match)."""
+    from flock_mav import procfs
+    from flock_mav.sweep.mission_run import kill_leftovers
+
+    out = tmp_path / "run"
+    args = {"sim": str(out / "world.tlog"), "agent": f"--log={out}/agents/agent000.jsonl", "runner": str(out),
+            "tail": f"{out}.log", "other": f"{out}2/world.tlog"}
+    procs = {name: subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)", arg])
+             for name, arg in args.items()}
+    try:
+        deadline = time.monotonic() + 10
+        while not all(procfs.argv(p.pid)[-1:] == [args[n]] for n, p in procs.items()):  # each one exec'd
+            assert time.monotonic() < deadline
+            time.sleep(0.01)
+        killed = kill_leftovers(out)
+        for p in procs.values():
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                p.wait(0.5 if p.pid in killed else 0.0)
+        assert sorted(killed) == sorted(procs[n].pid for n in ("sim", "agent", "runner"))
+        assert procs["tail"].poll() is None and procs["other"].poll() is None
+    finally:
+        for p in procs.values():
+            p.kill()
+            p.wait()

@@ -11,47 +11,22 @@ from pathlib import Path
 
 import pytest
 
+from flock_mav import procfs
+
 ROOT = Path(__file__).resolve().parent.parent
 GONE_WITHIN_S = 15.0
 
 
-def _stat(pid: int) -> list[str] | None:
-    """Fields of /proc/PID/stat after the command name (state first), or None when gone."""
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().rsplit(")", 1)[1].split()
-    except (FileNotFoundError, ProcessLookupError):
-        return None
+def _descendants(root: int) -> dict[tuple[int, int], str]:
+    """Every living descendant of `root`: (pid, start time) -> command line."""
+    return {proc: procfs.cmdline(proc[0]) for proc in procfs.descendants(root)}
 
 
-def _cmdline(pid: int) -> str:
-    try:
-        return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
-    except OSError:
-        return ""
+def _alive(key: tuple[int, int]) -> bool:
+    return bool(procfs.running([key]))  # the same process, not a reused pid
 
 
-def _descendants(root: int) -> dict[tuple[int, str], str]:
-    """Every living descendant of `root` by parent chains: (pid, start time) -> command line."""
-    children: dict[int, list[tuple[int, str]]] = {}
-    for entry in os.listdir("/proc"):
-        if entry.isdigit() and (st := _stat(int(entry))) is not None and st[0] != "Z":
-            children.setdefault(int(st[1]), []).append((int(entry), st[19]))
-    found: dict[tuple[int, str], str] = {}
-    todo = [root]
-    while todo:
-        for pid, start in children.get(todo.pop(), []):
-            found[(pid, start)] = _cmdline(pid)
-            todo.append(pid)
-    return found
-
-
-def _alive(key: tuple[int, str]) -> bool:
-    st = _stat(key[0])
-    return st is not None and st[0] != "Z" and st[19] == key[1]  # the same process, not a reused pid
-
-
-def _wait_for(procs_ok, proc: subprocess.Popen, timeout_s: float) -> dict[tuple[int, str], str]:
+def _wait_for(procs_ok, proc: subprocess.Popen, timeout_s: float) -> dict[tuple[int, int], str]:
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         assert proc.poll() is None, f"the sweep ended early with {proc.returncode}"
@@ -62,7 +37,7 @@ def _wait_for(procs_ok, proc: subprocess.Popen, timeout_s: float) -> dict[tuple[
     pytest.fail(f"the sweep's processes did not come up: {_descendants(proc.pid)}")
 
 
-def _gone_within(tree: dict[tuple[int, str], str], timeout_s: float) -> tuple[float, list[str]]:
+def _gone_within(tree: dict[tuple[int, int], str], timeout_s: float) -> tuple[float, list[str]]:
     t0 = time.monotonic()
     while time.monotonic() - t0 < timeout_s and any(_alive(k) for k in tree):
         time.sleep(0.1)

@@ -20,7 +20,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from flock_mav import signals
+from flock_mav import procfs, signals
 from flock_mav.errors import FlockMavError
 from flock_mav.lifeline import Lifeline
 from flock_mav.mission.spec import Mission, MissionError, parse_mission
@@ -161,22 +161,23 @@ def stop(proc: subprocess.Popen[bytes], out: Path) -> None:
     kill_leftovers(out)
 
 
+def names_folder(arg: str, folder: str) -> bool:
+    """Whether a command-line argument (or the value of an `--option=value` one) is `folder` or a path
+    inside it; `folder.log` or `folder2` is not."""
+    return any(a == folder or a.startswith(folder + os.sep) for a in (arg, arg.partition("=")[2]))
+
+
 def kill_leftovers(out: Path) -> list[int]:
-    """SIGKILL processes whose command line names this run's folder (a simulator or agent orphaned by a
-    runner that could not stop them); returns their pids. Only this run's own processes name it."""
-    marker = str(out.resolve()).encode()
+    """SIGKILL processes with an argument naming this run's folder or a file in it (a simulator or agent
+    orphaned by a runner that could not stop them); returns their pids. Only this run's own processes
+    name it."""
+    folder = str(out.resolve())
     killed = []
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit() or int(entry.name) == os.getpid():
-            continue
-        try:
-            cmdline = (entry / "cmdline").read_bytes()
-        except OSError:
-            continue
-        if marker in cmdline:
+    for pid in procfs.snapshot():
+        if pid != os.getpid() and any(names_folder(a, folder) for a in procfs.argv(pid)):
             with contextlib.suppress(ProcessLookupError, PermissionError):
-                os.kill(int(entry.name), signal.SIGKILL)
-                killed.append(int(entry.name))
+                os.kill(pid, signal.SIGKILL)
+                killed.append(pid)
     if killed:
         time.sleep(0.1)
     return killed
