@@ -8,32 +8,8 @@ import time
 from pathlib import Path
 
 import pytest
+from mission_proc import write_mission
 from pymavlink import mavutil
-
-MISSION = """
-name = "slice"
-duration_s = {duration}
-[vehicles]
-count = 3
-layout = "line"
-spacing_m = 5
-altitude_m = 5
-[algorithm]
-name = "move-right"
-[algorithm.params]
-step_m = 0.5
-[schedule]
-kind = "free"
-rate_hz = 2
-speedup = 5
-{faults}
-"""
-
-
-def _mission(tmp_path: Path, duration: float = 6, faults: str = "") -> Path:
-    p = tmp_path / "m.toml"
-    p.write_text(MISSION.format(duration=duration, faults=faults))
-    return p
 
 
 def _leftovers(marker: str) -> list[str]:
@@ -53,7 +29,7 @@ def _truth_positions(tlog: Path) -> dict[int, list[tuple[float, int, int]]]:
 def test_mission_flies_end_to_end_and_leaves_a_complete_run_folder(tmp_path):
     faults = '[[faults]]\nkind = "crash"\nvehicle = 1\nat_s = 2\n'
     out = tmp_path / "run"
-    p = subprocess.run([sys.executable, "-m", "flock_mav", "run", str(_mission(tmp_path, 6, faults)), "--out",
+    p = subprocess.run([sys.executable, "-m", "flock_mav", "run", str(write_mission(tmp_path, 6, faults)), "--out",
                         str(out)], capture_output=True, text=True, timeout=240, check=False)
     assert p.returncode == 0, p.stdout + p.stderr
     assert "handover to the agents" in p.stdout and "mission slice: OK" in p.stdout
@@ -79,7 +55,7 @@ def test_mission_flies_end_to_end_and_leaves_a_complete_run_folder(tmp_path):
 @pytest.mark.slow
 def test_sigterm_stops_every_process_and_keeps_logs_readable(tmp_path):
     out = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "flock_mav", "run", str(_mission(tmp_path, 120)), "--out",
+    proc = subprocess.Popen([sys.executable, "-m", "flock_mav", "run", str(write_mission(tmp_path, 120)), "--out",
                              str(out)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     deadline = time.monotonic() + 120
     for line in proc.stdout:  # type: ignore[union-attr]
@@ -99,7 +75,7 @@ def test_sigterm_stops_every_process_and_keeps_logs_readable(tmp_path):
 def test_an_agent_that_dies_is_reported_and_the_mission_goes_on(tmp_path):
     faults = '[[faults]]\nkind = "agent_kill"\nvehicle = 2\nat_s = 1\n'
     out = tmp_path / "run"
-    p = subprocess.run([sys.executable, "-m", "flock_mav", "run", str(_mission(tmp_path, 5, faults)), "--out",
+    p = subprocess.run([sys.executable, "-m", "flock_mav", "run", str(write_mission(tmp_path, 5, faults)), "--out",
                         str(out)], capture_output=True, text=True, timeout=240, check=False)
     summary = json.loads((out / "summary.json").read_text())
     exits = summary["process_exits"]
