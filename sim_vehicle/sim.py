@@ -407,6 +407,7 @@ class Simulation:
             "lag_resets": self.lag_resets,
             "messages_in": core.messages_in,
             "control_clients_dropped": self.control.dropped if self.control is not None else 0,
+            "log_errors": [w.error for w in self._all_writers() if w.error],
             "vehicles": vehicles,
         }
 
@@ -480,6 +481,9 @@ class Simulation:
         return {"ok": True, "t_s": self.core.now_us / 1e6}
 
     # ---- the end ------------------------------------------------------------------------------
+    def _all_writers(self) -> list[TlogWriter]:
+        return [*self._writers, *([self.truth.writer] if self.truth is not None else [])]
+
     def summary(self) -> str:
         """One line on how the run went."""
         wall = time.monotonic() - self.started_wall
@@ -491,6 +495,7 @@ class Simulation:
             f"stragglers {c['stragglers']}, snapshots resent {self.core.tracker.resends}, "
             f"late answers {self.core.tracker.late_answers}, realized k {self.core.tracker.realized_k()}, "
             f"bad frames {self.core.bad_frames}"
+            + "".join(f"; {w.error}, {w.lost} records lost" for w in self._all_writers() if w.error)
         )
 
     def close(self) -> None:

@@ -68,3 +68,37 @@ def test_a_tap_writes_each_datagram_at_once(tmp_path):
     tap.add(frames[0])
     assert len(list(tlog.read_records(path))) == 3
     w.close()
+
+
+def test_a_writer_on_a_full_disk_ends_its_log_and_never_raises(tmp_path):
+    w = tlog.TlogWriter(Path("/dev/full"))
+    w.write(1, [b"\xfd" + bytes(20)])
+    w.add(2, b"\xfd" + bytes(20))
+    w.flush()
+    w.write(3, [b"\xfd" + bytes(20)] * 2)
+    w.close()
+    assert w.error is not None and "write failed" in w.error and w.records == 0 and w.lost == 4
+
+
+def test_a_full_disk_under_one_link_log_does_not_stop_the_simulator(tmp_path):
+    links = tmp_path / "links"
+    links.mkdir()
+    (links / "vehicle000-ground.tlog").symlink_to("/dev/full")
+    args = ["--count", "1", "--speedup", "10", "--link-tlogs", str(links)]
+    with SimProcess(args, workdir=tmp_path / "sim") as sim:
+        gcs = mavutil.mavlink_connection(
+            f"udpout:127.0.0.1:{sim.ground_port(0)}", source_system=GCS_SYSID, source_component=190
+        )
+        try:
+            gcs.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+            assert gcs.wait_heartbeat(timeout=5) is not None
+            t0 = sim.control("status")["t_s"]
+            time.sleep(1.0)
+            status = sim.control("status")
+        finally:
+            gcs.close()
+        assert sim.alive() and status["t_s"] > t0
+        assert len(status["log_errors"]) == 1 and "vehicle000-ground.tlog" in status["log_errors"][0]
+        assert sim.stop() == 0
+    assert "write failed" in sim.stderr() + (tmp_path / "sim" / "sim.out").read_text()
+    assert scan(links / "vehicle000-companion.tlog").records > 0  # the other link logs on
