@@ -43,6 +43,9 @@ MAX_DATAGRAMS_PER_WAKE = 256
 MAX_LAG_S = 0.5
 """Falling further behind real time than this (wall seconds) drops the debt instead of racing."""
 LOCKSTEP_POLL_S = 0.05
+MAX_WAIT_S = 1.0
+"""The longest the loop waits in one select: a clock so slow that its next frame is ages away still
+checks the control interface and the clock (and a wait never overflows the platform's time_t)."""
 MAX_SIM_TIME_S = 1e9
 """Sim times a control request may name (`at_s`, `until_s`): about 30 years either way."""
 MAX_AGENT_FAULT_S = 2**32 / 1000
@@ -245,7 +248,7 @@ class Simulation:
         control = self.control
         if control is not None and control.busy():
             timeout_s = 0.0
-        for key, events in self.sel.select(max(0.0, timeout_s)):
+        for key, events in self.sel.select(min(max(0.0, timeout_s), MAX_WAIT_S)):
             kind, where = key.data
             if kind == "udp":
                 self._udp(key.fileobj, *where)  # type: ignore[arg-type]

@@ -26,3 +26,13 @@ def test_a_stop_signal_ends_a_waiting_simulator_at_once_with_its_summary(signum)
         assert sim.proc.returncode == 0, sim.stderr()  # type: ignore[union-attr]
         assert "sim-vehicle: stopped at t=" in sim.stdout()
         assert took < STOP_BOUND_S, f"stopping took {took:.1f} s"
+
+
+@pytest.mark.parametrize("speedup", ["1e-300", "5e-324"])
+def test_an_absurdly_slow_clock_still_serves_and_stops(speedup):
+    """Its next frame is further away than the platform can wait: the loop waits in bounded steps."""
+    with SimProcess(["--count", "1", "--speedup", speedup]) as sim:
+        time.sleep(1.5)
+        assert sim.alive(), sim.stderr()
+        assert sim.control("status")["t_s"] < 0.1
+        assert sim.stop() == 0, sim.stderr()
