@@ -61,6 +61,16 @@ def check_k(name: str, k: int) -> None:
         raise ParameterError(name, "must be an integer >= 1", k)
 
 
+SEED_LIMIT = 2**32
+"""Seeds are 32-bit: FLOCK_AGENT_FAULT carries one as uint32 (numpy alone would take any size)."""
+
+
+def check_seed(name: str, seed: int, used: int = 1) -> None:
+    """A seed and the `used - 1` seeds after it (one per fault that derives its own) in [0, 2^32)."""
+    if not 0 <= seed <= SEED_LIMIT - max(1, used):
+        raise ParameterError(name, f"must be in [0, 2^32{f' - {used - 1}' if used > 1 else ''})", seed)
+
+
 def check_speedup(name: str, speedup: float) -> None:
     """Sim seconds per wall second: > 0, math.inf for as fast as possible."""
     if not speedup > 0:  # also refuses NaN
@@ -225,6 +235,7 @@ def _check(c: SimConfig) -> None:
 
     if not (isinstance(c.count, int) and 1 <= c.count <= 2000):
         raise bad("count", "must be an integer in [1, 2000]", c.count)
+    check_seed("seed", c.seed)
     if c.starts_ne and len(c.starts_ne) != c.count:
         raise bad("vehicles.positions_ne_m", f"must list exactly count = {c.count} positions", len(c.starts_ne))
     if c.layout not in LAYOUTS:

@@ -36,6 +36,7 @@ from sim_vehicle.config import (
     check_homes,
     check_k,
     check_rate,
+    check_seed,
     check_sensing,
     check_share,
     check_speedup,
@@ -286,7 +287,11 @@ def _params(m: Mission, alg: Any, p: dict[str, Any]) -> Any:
         if hasattr(params, "k") and "k" not in p:
             params = params_from_mapping(alg.Params, {**p, "k": m.schedule.k}, where=f"{file}: algorithm.params")
     except ParameterError as exc:
-        raise MissionError(file, exc.parameter.removeprefix(f"{file}: "), exc.rule) from None
+        name = exc.parameter.removeprefix(f"{file}: ")
+        if not name.startswith("algorithm.params"):  # a rule between fields, checked by the Params themselves
+            name = f"algorithm.params.{name}"
+        derived = f" (with k = {m.schedule.k} from schedule.k)" if "k" not in p and "k" in exc.rule else ""
+        raise MissionError(file, name, exc.rule + derived) from None
     _check_free_k(file, m.schedule, "algorithm.params.k", getattr(params, "k", None))
     if m.schedule.kind == "free" and getattr(params, "model", "async") != "async":
         raise MissionError(file, "algorithm.params.model", f"free-running agents are asynchronous: must be 'async' "
@@ -339,6 +344,8 @@ def validate_mission(m: Mission) -> None:
         for name in ("rate_spread", "jitter", "arrive_share"):
             check_share(f"schedule.{name}", getattr(s, name))
         check_speedup("schedule.speedup", s.speedup)
+        check_seed("schedule.seed", s.seed, used=len(m.faults))  # fault i draws with seed + i
+        check_seed("vehicles.seed", m.vehicles.seed)
         check_sensing("sensing.range_m", math.inf if m.sensing.range_m is None else m.sensing.range_m,
                       "sensing.noise_m", m.sensing.noise_m)
         check_altitude("vehicles.altitude_m", m.vehicles.altitude_m)
