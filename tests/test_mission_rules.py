@@ -35,8 +35,8 @@ BROKEN = [
     ("negative seed", ("seed = 1", "seed = -1"), "schedule.seed", "[0, 2^32"),
     ("seed past 32 bits for its faults", ("seed = 1", "seed = 4294967295"), "schedule.seed", "[0, 2^32 - 1)"),
     ("negative layout seed", ("altitude_m = 10.0", "altitude_m = 10.0\nseed = -1"), "vehicles.seed", "[0, 2^32)"),
-    ("a k whose zones vanish", ("k = 2\nrate_hz", "k = 100000000000000000000\nrate_hz"), "algorithm.params.leader_step_m",
-     "with k = 100000000000000000000 from schedule.k"),
+    ("a k whose zones vanish", ("k = 2\nrate_hz", "k = 100000000000000000000\nrate_hz"),
+     "algorithm.params.leader_step_m", "with k = 100000000000000000000 from schedule.k"),
 ]
 
 
