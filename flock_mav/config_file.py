@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import errno
 import math
+import os
+import stat
 import tomllib
 from collections.abc import Mapping
 from pathlib import Path
@@ -32,7 +34,10 @@ def read_toml(path: str | Path, error: type[FileFieldError] = FileFieldError) ->
     raises `error` naming the path and the reason (field "(file)" or "(syntax)")."""
     file = str(path)
     try:
-        with open(path, "rb") as f:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)  # a FIFO with no writer would block the open
+        with open(fd, "rb") as f:
+            if stat.S_ISFIFO(os.fstat(fd).st_mode):
+                raise error(file, "(file)", "is a pipe (FIFO), not a file")
             data = f.read(MAX_FILE_BYTES + 1)
     except FileNotFoundError:
         raise error(file, "(file)", MISSING) from None

@@ -32,6 +32,8 @@ def _bad_files(tmp: Path) -> dict[str, tuple[Path, str]]:
     noise.write_bytes(b"\xf4\x90\x80\x80" * 64)
     folder = tmp / "folder.toml"
     folder.mkdir()
+    fifo = tmp / "fifo.toml"
+    os.mkfifo(fifo)
     return {
         "non-UTF-8": (latin1, "is not UTF-8 text (byte 0xe9 at offset 11, line 1)"),
         "binary": (binary, "is a binary file"),
@@ -39,10 +41,12 @@ def _bad_files(tmp: Path) -> dict[str, tuple[Path, str]]:
         "directory": (folder, "is a folder"),
         "inside a file": (latin1 / "x.toml", "cannot be read: Not a directory"),
         "device": (Path("/dev/zero"), "larger than 16 MiB"),
+        "fifo": (fifo, "is a pipe (FIFO), not a file"),
     }
 
 
-@pytest.mark.parametrize("kind", ["non-UTF-8", "binary", "random bytes", "directory", "inside a file", "device"])
+@pytest.mark.parametrize("kind", ["non-UTF-8", "binary", "random bytes", "directory", "inside a file", "device",
+                                  "fifo"])
 def test_each_unreadable_input_is_a_mission_error_with_path_and_reason(tmp_path, kind):
     path, words = _bad_files(tmp_path)[kind]
     with pytest.raises(MissionError) as err:
