@@ -4,9 +4,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import math
-import os
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -14,6 +12,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
+from flock_mav.atomic import write_json_atomic
 from flock_mav.mission.interrupts import SignalLog
 from flock_mav.mission.runner import METRICS_FILE, SUMMARY_FILE, RunState, run_mission
 from flock_mav.mission.spec import Mission, speedup_arg
@@ -230,13 +229,6 @@ def print_summary(doc: dict[str, Any], stream: TextIO | None = None) -> None:
         table.add_row("[yellow]note[/]", e["process"], f"exited with code {e['returncode']} {_when(e)}")
     table.add_row("", "landed", str(doc["landed"]))
     Console(file=stream).print(table)
-
-
-def write_json_atomic(path: Path, doc: Any, **dumps: Any) -> None:
-    """Write `doc` as JSON to `path` so that a reader (or a crash) never finds half a file."""
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(doc, default=str, **dumps), encoding="utf-8")
-    os.replace(tmp, path)
 
 
 def finish(mission: Mission, state: RunState, signals: SignalLog | None = None) -> dict[str, Any]:

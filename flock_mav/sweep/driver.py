@@ -11,7 +11,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import json
-import os
 import shlex
 import shutil
 import time
@@ -20,6 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol, TextIO
 
+from flock_mav.atomic import atomic_write, write_text_atomic
 from flock_mav.errors import FlockMavError
 from flock_mav.sweep.expand import RunSpec, expand, plan_hash
 from flock_mav.sweep.progress import Progress, format_duration, status_stream
@@ -114,9 +114,7 @@ def read_manifest(out: Path) -> dict[str, Any]:
 
 
 def _write_json_atomic(path: Path, doc: Any) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(doc, indent=2, default=str) + "\n", encoding="utf-8")
-    os.replace(tmp, path)
+    write_text_atomic(path, json.dumps(doc, indent=2, default=str) + "\n")
 
 
 def check_folder(sweep: Sweep, runs: Sequence[RunSpec], out: Path, *, resume: bool) -> None:
@@ -145,12 +143,10 @@ def prepare(sweep: Sweep, runs: Sequence[RunSpec], out: Path, *, resume: bool, r
     _write_json_atomic(out / MANIFEST, doc)
     with contextlib.suppress(OSError, shutil.SameFileError):
         shutil.copyfile(sweep.source, out / "sweep.toml")
-    tmp = out / (PLAN + ".tmp")
-    with open(tmp, "w", encoding="utf-8") as f:
+    with atomic_write(out / PLAN) as f:
         for r in runs:
             f.write(json.dumps({"run_id": r.run_id, "point_id": r.point_id, "index": r.index, "point": r.point,
                                 "seed": r.seed, "kind": r.kind, "settings": r.settings}) + "\n")
-    os.replace(tmp, out / PLAN)
     table = ResultsTable(out / RESULTS)
     if retry_failed:
         table.drop(table.finished(("failed", "timeout")))

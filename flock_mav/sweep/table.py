@@ -20,6 +20,7 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
+from flock_mav.atomic import atomic_write
 from flock_mav.errors import FlockMavError
 
 LEAD_COLUMNS = ("run_id", "point_id", "index", "seed")
@@ -140,14 +141,10 @@ class ResultsTable:
         self.dropped_partial = False
         if not self.columns:
             self.columns = [*LEAD_COLUMNS]
-        tmp = self.path.with_name(self.path.name + ".tmp")
-        with open(tmp, "w", encoding="utf-8", newline="") as f:
+        with atomic_write(self.path, newline="") as f:
             f.write(",".join(_quote(c) for c in self.columns) + "\n")
             for row in self.rows:
                 f.write(self._line(row))
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, self.path)
 
 
 def _quote(name: str) -> str:
