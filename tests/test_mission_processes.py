@@ -1,6 +1,7 @@
 """The mission's Supervisor stops every child it started, a stopped (SIGSTOP) or stubborn one too,
 within its grace period."""
 
+import contextlib
 import os
 import signal
 import sys
@@ -47,3 +48,28 @@ def test_a_child_that_ignores_sigterm_is_killed_after_the_grace_period(tmp_path)
     took = time.monotonic() - t0
     assert [c.returncode for c in stubborn] == [-signal.SIGKILL] * 3
     assert took < 3.0, took  # one grace period for all, not one each
+
+
+def _open_fds() -> set[int]:
+    return {int(fd) for fd in os.listdir("/proc/self/fd")} if os.path.isdir("/proc/self/fd") else set()
+
+
+def test_a_supervisor_leaves_no_file_descriptor_open_once_it_has_stopped_all(tmp_path):
+    before = _open_fds()
+    sup = Supervisor()
+    _start(sup, tmp_path, "a", "handle")
+    assert len(_open_fds()) > len(before)  # the lifeline and the log while the child runs
+    sup.stop_all(timeout_s=2.0)
+    sup.stop_all(timeout_s=2.0)  # a second stop closes nothing twice
+    assert _open_fds() == before
+    with Supervisor() as sup2:
+        child = _start(sup2, tmp_path, "b", "handle")
+    assert child.returncode == CLEAN_EXIT  # leaving the block stopped it
+    assert _open_fds() == before
+
+
+def test_a_child_that_cannot_start_leaks_no_log_descriptor(tmp_path):
+    before = _open_fds()
+    with Supervisor() as sup, contextlib.suppress(FileNotFoundError):
+        sup.start("missing", [str(tmp_path / "no-such-program")], tmp_path / "missing.log")
+    assert _open_fds() == before

@@ -41,19 +41,33 @@ class Child:
 
 
 class Supervisor:
-    """Owns the mission's children; `poll` reports unexpected exits, `stop_all` ends everything."""
+    """Owns the mission's children; `poll` reports unexpected exits, `stop_all` ends everything (and
+    closes the lifeline). As a context manager, leaving the block stops all."""
 
     def __init__(self, clock: object = time.monotonic) -> None:
         self.children: list[Child] = []
         self._clock = clock
-        self._lifeline = Lifeline()
+        self._lifeline: Lifeline | None = Lifeline()
+
+    def __enter__(self) -> Supervisor:
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.stop_all()
 
     def start(self, name: str, argv: list[str], log_path: Path, env: dict[str, str] | None = None) -> Child:
         """Start `argv` with stdout and stderr appended to `log_path`."""
+        lifeline = self._lifeline
+        if lifeline is None:
+            raise RuntimeError("Supervisor.start after stop_all: its lifeline is closed")
         log = open(log_path, "ab")  # noqa: SIM115  (closed when the child is reaped)
-        popen = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                 start_new_session=True, pass_fds=self._lifeline.pass_fds,
-                                 env=self._lifeline.env({**os.environ, **(env or {})}))
+        try:
+            popen = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                     start_new_session=True, pass_fds=lifeline.pass_fds,
+                                     env=lifeline.env({**os.environ, **(env or {})}))
+        except BaseException:
+            log.close()
+            raise
         child = Child(name, popen, log_path, self._clock(), _log=log)  # type: ignore[operator]
         self.children.append(child)
         return child
@@ -100,21 +114,27 @@ class Supervisor:
                 _terminate_group(c.popen)
 
     def stop_all(self, timeout_s: float = 5.0) -> None:
-        """Stop every child: SIGTERM to all, `timeout_s` for them to end, then SIGKILL to what is left."""
-        self.terminate_all()
-        deadline = time.monotonic() + timeout_s
-        for c in reversed(self.children):
-            with contextlib.suppress(subprocess.TimeoutExpired):
-                c.popen.wait(max(0.0, deadline - time.monotonic()))
-        for c in reversed(self.children):  # what is left after the grace period, all at once
-            if c.popen.poll() is None:
-                _signal_group(c.popen, signal.SIGKILL)
-        for c in reversed(self.children):
-            c.popen.wait(5.0)
-            if c.returncode is None:
-                c.returncode = c.popen.returncode
-                c.ended_s = self._clock()  # type: ignore[operator]
-            self._close(c)
+        """Stop every child: SIGTERM to all, `timeout_s` for them to end, then SIGKILL to what is left;
+        then close the lifeline (no child can be started after this)."""
+        try:
+            self.terminate_all()
+            deadline = time.monotonic() + timeout_s
+            for c in reversed(self.children):
+                with contextlib.suppress(subprocess.TimeoutExpired):
+                    c.popen.wait(max(0.0, deadline - time.monotonic()))
+            for c in reversed(self.children):  # what is left after the grace period, all at once
+                if c.popen.poll() is None:
+                    _signal_group(c.popen, signal.SIGKILL)
+            for c in reversed(self.children):
+                c.popen.wait(5.0)
+                if c.returncode is None:
+                    c.returncode = c.popen.returncode
+                    c.ended_s = self._clock()  # type: ignore[operator]
+                self._close(c)
+        finally:
+            if self._lifeline is not None:  # once: a second os.close could hit a reused descriptor
+                self._lifeline.close()
+                self._lifeline = None
 
     @staticmethod
     def _close(c: Child) -> None:
