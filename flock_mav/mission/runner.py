@@ -12,7 +12,9 @@ import asyncio
 import contextlib
 import dataclasses
 import json
+import os
 import shutil
+import socket
 import sys
 import time
 from collections.abc import Callable, Coroutine
@@ -42,12 +44,18 @@ STOP_GRACE_S = 1.0
 GCS_CLOSE_S = 1.0
 """How long MAVSDK gets to let go of its connections."""
 
-# the run folder's files (review reads them; a folder holding any of them is a used one)
+# a run folder's own entries (review reads them; --overwrite removes these and nothing else)
 MISSION_FILE, WORLD_FILE, TRUTH_TLOG, READY_FILE = "mission.toml", "world.toml", "world.tlog", "ready.json"
 SIM_LOG, GCS_LOG, SUMMARY_FILE, METRICS_FILE = "sim.log", "gcs.log", "summary.json", "metrics.json"
 AGENTS_DIR, LINKS_DIR = "agents", "links"
+RUN_MARKER = ".flock-mav-run"
+"""Written when a run claims its folder (JSON: pid, host, start time): the mark of a folder `--overwrite`
+may replace."""
 RUN_FILES = frozenset({MISSION_FILE, WORLD_FILE, TRUTH_TLOG, READY_FILE, SIM_LOG, GCS_LOG, SUMMARY_FILE,
-                       METRICS_FILE, AGENTS_DIR, LINKS_DIR})
+                       METRICS_FILE, AGENTS_DIR, LINKS_DIR, RUN_MARKER})
+PREPARED_FILES = frozenset({MISSION_FILE, WORLD_FILE, AGENTS_DIR, LINKS_DIR})
+"""What every run writes before it starts anything: with only run files besides, an unmarked folder (a run
+of a version that wrote no marker) is recognised as a run folder."""
 
 
 class MissionAbort(FlockMavError):
@@ -63,25 +71,75 @@ class RunFolderError(FlockMavError):
 
 
 def claim_run_folder(out: Path, overwrite: bool = False) -> None:
-    """Make `out` an empty folder for a new run: a new or empty one is taken as is, a used run folder
-    is emptied first only on `overwrite`, anything else is refused (RunFolderError)."""
+    """Make `out` a folder for a new run and mark it (RUN_MARKER): a new or empty one is taken as is; a
+    used run folder only on `overwrite`, and then only its run's own entries are removed; anything else is
+    refused (RunFolderError), and so is a folder holding anything but run files, or a run still flying."""
     if out.exists() and not out.is_dir():
         raise RunFolderError(f"{out}: not a folder")
     entries = sorted(out.iterdir()) if out.is_dir() else []
     if entries:
-        used = [e.name for e in entries if e.name in RUN_FILES]
-        if not used:
-            names = ", ".join(e.name for e in entries[:5]) + (", ..." if len(entries) > 5 else "")
-            raise RunFolderError(f"{out} is not a run folder (it holds {names}); give --out a new or empty folder")
-        if not overwrite:
-            raise RunFolderError(f"{out} holds a previous run ({', '.join(used)}); give --out a new folder, "
-                                 f"or pass --overwrite to replace that run")
+        names = {e.name for e in entries}
+        marked = _is_plain_file(out / RUN_MARKER)
+        foreign = sorted(names - RUN_FILES)
+        if not marked and not (names >= PREPARED_FILES and not foreign):
+            raise RunFolderError(f"{out} is not a run folder (it holds {_listing(sorted(names))}); give --out a "
+                                 "new or empty folder")
+        if foreign:
+            raise RunFolderError(f"{out} holds a previous run and entries that are not the run's own: "
+                                 f"{_listing(foreign)}; --overwrite replaces only a run's files, so move those "
+                                 "away or give --out another folder")
+        flying = _flying_pid(out / RUN_MARKER) if marked else None
+        if flying is not None:
+            raise RunFolderError(f"{out}: a run is still flying into it (pid {flying}); give --out another folder")
+        if not overwrite and names != {RUN_MARKER}:  # a claim and nothing else: nothing to lose
+            raise RunFolderError(f"{out} holds a previous run ({_listing(sorted(names - {RUN_MARKER}))}); give "
+                                 "--out a new folder, or pass --overwrite to replace that run")
         for e in entries:
             if e.is_dir() and not e.is_symlink():
                 shutil.rmtree(e)
             else:
                 e.unlink()
     out.mkdir(parents=True, exist_ok=True)
+    _write_marker(out / RUN_MARKER)
+
+
+def _listing(names: list[str], most: int = 5) -> str:
+    return ", ".join(names[:most]) + (", ..." if len(names) > most else "")
+
+
+def _is_plain_file(path: Path) -> bool:
+    return path.is_file() and not path.is_symlink()
+
+
+def _proc_start(pid: int) -> int | None:
+    """When process `pid` started (clock ticks since boot, Linux); None if unknown or gone."""
+    try:
+        return int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[19])
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def _write_marker(path: Path) -> None:
+    doc = {"pid": os.getpid(), "host": socket.gethostname(), "proc_start": _proc_start(os.getpid()),
+           "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+    try:
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # O_EXCL: one claimer wins
+    except FileExistsError:
+        raise RunFolderError(f"{path.parent}: another run claimed this folder at the same time") from None
+    with open(fd, "w", encoding="utf-8") as f:
+        json.dump(doc, f)
+
+
+def _flying_pid(marker: Path) -> int | None:
+    """The pid of the run that claimed this folder if it is still running on this machine."""
+    try:
+        doc = json.loads(marker.read_text(encoding="utf-8"))
+        pid, host, started = int(doc["pid"]), doc["host"], doc["proc_start"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    if host != socket.gethostname() or started is None or pid == os.getpid():
+        return None
+    return pid if _proc_start(pid) == started else None
 
 
 @dataclass
