@@ -4,10 +4,13 @@ simulator that died fails the run with its cause (real simulator, agents, MAVSDK
 import json
 import os
 import signal
+import socket
+import subprocess
+import sys
 import time
 
 import pytest
-from mission_proc import RunProc, write_mission
+from mission_proc import RunProc, children_of, write_mission
 from pymavlink import mavutil
 
 from flock_mav.mission.run_cmd import evaluate
@@ -87,3 +90,49 @@ def test_no_criterion_holds_for_a_mission_that_never_flew(tmp_path):
     assert set(checks) >= {"completed", "agents_ran", "no_collisions"}
     assert {name: c["ok"] for name, c in checks.items() if c["ok"]} == {}
     assert checks["agents_ran"]["value"] == "nothing flew"
+
+
+# A stand-in `sim_vehicle` that gets as far as the real one with `--speedup 1e-300` did: it writes its ready
+# file (a control port nobody listens on), then dies with its own words and exit code.
+DYING_SIM = """
+import json, os, sys, time
+ready = sys.argv[sys.argv.index("--ready-file") + 1]
+with open(ready + ".part", "w") as f:
+    json.dump({"pid": os.getpid(), "control_port": int(os.environ["STAND_IN_PORT"]), "vehicles": []}, f)
+os.replace(ready + ".part", ready)
+time.sleep(0.2)
+print("sim-vehicle: OverflowError: timestamp out of range (test stand-in)", file=sys.stderr, flush=True)
+sys.exit(3)
+"""
+
+
+def _closed_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def test_a_simulator_that_dies_around_the_connect_fails_the_run_with_its_own_cause(tmp_path):
+    shadow = tmp_path / "shadow" / "sim_vehicle"
+    shadow.mkdir(parents=True)
+    (shadow / "__init__.py").write_text("")
+    (shadow / "__main__.py").write_text(DYING_SIM)
+    env = {**os.environ, "STAND_IN_PORT": str(_closed_port()),
+           "PYTHONPATH": os.pathsep.join([str(shadow.parent), *filter(None, [os.environ.get("PYTHONPATH")])])}
+    out = tmp_path / "run"
+    p = subprocess.Popen([sys.executable, "-m", "flock_mav", "run", str(write_mission(tmp_path)), "--out", str(out)],
+                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env, cwd=tmp_path)
+    try:
+        text, _ = p.communicate(timeout=60)
+    finally:
+        left = children_of(p.pid)
+        p.kill()
+        p.wait()
+    assert p.returncode == 1, text
+    summary = json.loads((out / "summary.json").read_text())
+    completed = summary["criteria"]["completed"]["value"]
+    assert completed.startswith("the simulator exited with code 3") and "(test stand-in)" in completed, completed
+    assert "Connect call failed" not in completed
+    assert [(e["process"], e["returncode"], e["mission_t_s"]) for e in summary["process_exits"]] == [
+        ("sim", 3, None)]
+    assert left == []

@@ -43,6 +43,9 @@ STOP_GRACE_S = 1.0
 """After a signal or an error: how long the children get to end on SIGTERM before SIGKILL."""
 GCS_CLOSE_S = 1.0
 """How long MAVSDK gets to let go of its connections."""
+SIM_DYING_S = 1.0
+"""After an error while the simulator still runs: how long it gets to show that it is dying (a refused or
+closed connection is often the first sign), in which case its own exit is the run's error."""
 
 # a run folder's own entries (review reads them; --overwrite removes these and nothing else)
 MISSION_FILE, WORLD_FILE, TRUTH_TLOG, READY_FILE = "mission.toml", "world.toml", "world.tlog", "ready.json"
@@ -216,6 +219,9 @@ class MissionRunner:
             with contextlib.suppress(OSError, ValueError):  # not there yet (it is written atomically)
                 info = json.loads(ready_file.read_text(encoding="utf-8"))
                 if isinstance(info, dict) and info.get("pid") == sim.popen.pid:
+                    if not isinstance(info.get("control_port"), int) or not isinstance(info.get("vehicles"), list):
+                        raise MissionAbort(f"{ready_file}: the simulator's ready file has no control_port or "
+                                           "vehicles")
                     return info
             if loop.time() > deadline:
                 raise MissionAbort(f"the simulator was not ready within {READY_TIMEOUT_S:g} s")
@@ -343,7 +349,7 @@ class MissionRunner:
         except Interrupted:
             pass
         except (FlockMavError, OSError) as exc:
-            self.state.error = str(exc)
+            self.state.error = await self._cause(exc)
         finally:
             await self._shutdown(gcs)
             signals.unwatch(loop)
@@ -368,6 +374,16 @@ class MissionRunner:
         if stopper.done() and not stopper.cancelled():
             raise Interrupted(f"interrupted by {self.signals.first if self.signals else None}")
         raise MissionAbort(self._sim_exit_text())
+
+    async def _cause(self, exc: Exception) -> str:
+        """What failed the run: `exc`, unless the simulator is dead or dies within SIM_DYING_S (a stop signal
+        cuts that short); then its exit code and the end of its log."""
+        if self.sim is None:
+            return str(exc)
+        if self.sim.alive:
+            with contextlib.suppress(Interrupted, MissionAbort):  # MissionAbort: it died meanwhile
+                await self._until_stop(asyncio.sleep(SIM_DYING_S))
+        return str(exc) if self.sim.alive else self._sim_exit_text()
 
     async def _sim_death(self) -> None:
         while self.sim is None or self.sim.alive:
