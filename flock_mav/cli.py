@@ -43,14 +43,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     watch_parent()  # started by a runner, a sweep or a benchmark: end with it
     argv = list(sys.argv[1:] if argv is None else argv)
     command = next((a for a in argv if not a.startswith("-")), None)
-    args = build_parser(command if command in _COMMANDS else None).parse_args(argv)
-    try:
+    prog = f"flock-mav {command}" if command in _COMMANDS else "flock-mav"
+    try:  # building the parser imports the subcommand's module (seconds): a Ctrl-C there is one line too
+        args = build_parser(command if command in _COMMANDS else None).parse_args(argv)
         return int(args._run(args) or 0)
     except FlockMavError as exc:
-        print(f"flock-mav {args.command}: error: {exc}", file=sys.stderr)
+        print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"flock-mav {args.command}: interrupted", file=sys.stderr)
+        print(f"{prog}: interrupted", file=sys.stderr)
         return 130
 
 

@@ -6,6 +6,7 @@ import argparse
 import dataclasses
 import math
 import sys
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, TextIO
@@ -49,7 +50,8 @@ def evaluate(m: Mission, state: RunState, reviewed: Any | None) -> dict[str, dic
     last = state.statuses[-1] if state.statuses else {}
     checks: dict[str, dict[str, Any]] = {}
     checks["completed"] = {"ok": state.error is None and state.interrupted is None,
-                           "value": state.error or state.interrupted or "ok"}
+                           "value": state.error or (f"interrupted by {state.interrupted}" if state.interrupted
+                                                    else "ok")}
     if state.handover_t_s is None:  # no evidence is no pass: nothing flew, so nothing held
         return checks | {name: {"ok": False, "value": NOT_FLOWN} for name in _criteria_names(m)}
     killed = {f.vehicle for f in m.faults if f.kind == "agent_kill"}
@@ -180,9 +182,14 @@ def summary_document(m: Mission, state: RunState, reviewed: Any | None = None) -
     return doc
 
 
+def _times_text(doc: dict[str, Any]) -> str:
+    review_s = doc.get("review_s")
+    return f"{doc['wall_s']:.1f} s wall" + ("" if review_s is None else f", review {review_s:.1f} s")
+
+
 def format_summary(doc: dict[str, Any]) -> str:
     """A plain-text summary table."""
-    lines = [f"mission {doc['mission']}: {'OK' if doc['ok'] else 'FAILED'} ({doc['wall_s']:.1f} s wall)"]
+    lines = [f"mission {doc['mission']}: {'OK' if doc['ok'] else 'FAILED'} ({_times_text(doc)})"]
     for name, c in doc["criteria"].items():
         lines.append(f"  {'pass' if c['ok'] else 'FAIL'}  {name:<28} {_value_text(c['value'])}")
     lines.extend(f"  {'':4}  {k:<28} {_value_text(v)}" for k, v in doc["figures"].items() if v is not None)
@@ -216,7 +223,7 @@ def print_summary(doc: dict[str, Any], stream: TextIO | None = None) -> None:
     from rich.table import Table
 
     verdict = "[bold green]OK[/]" if doc["ok"] else "[bold red]FAILED[/]"
-    table = Table(title=f"mission {doc['mission']}: {verdict} ({doc['wall_s']:.1f} s wall)", title_justify="left")
+    table = Table(title=f"mission {doc['mission']}: {verdict} ({_times_text(doc)})", title_justify="left")
     table.add_column("", no_wrap=True)
     table.add_column("criterion / figure", no_wrap=True)
     table.add_column("value", overflow="fold")
@@ -231,15 +238,20 @@ def print_summary(doc: dict[str, Any], stream: TextIO | None = None) -> None:
     Console(file=stream).print(table)
 
 
-def finish(mission: Mission, state: RunState, signals: SignalLog | None = None) -> dict[str, Any]:
-    """After the flight: review the run folder, write metrics.json and summary.json (`signals`: the
-    stop signals, recorded until the summary is written)."""
+def finish(mission: Mission, state: RunState, signals: SignalLog | None = None,
+           progress: Callable[[str], None] = print) -> dict[str, Any]:
+    """After the flight: review the run folder (its time in `state.review_s`), write metrics.json and
+    summary.json (`signals`: the stop signals, recorded until the summary is written)."""
     reviewed = None
     if state.handover_t_s is not None:
+        if state.interrupted or state.error:  # the processes have ended; the summary is not there yet
+            progress("stopped; reviewing the logs for the summary ...")
+        t0 = time.monotonic()
         try:
             reviewed = review_run(Path(state.out_dir), mission)
         except Exception as exc:  # the flight happened; a review failure is reported, not fatal
             state.error = state.error or f"review failed: {type(exc).__name__}: {exc}"
+        state.review_s = round(time.monotonic() - t0, 3)
     if reviewed is not None:
         from flock_mav.review.analyze import metrics_document
 
@@ -258,7 +270,7 @@ def fly_and_finish(path: str | Path, out_dir: str | Path | None, progress: Calla
     with SignalLog() as signals:
         mission, state = run_mission(path, out_dir, progress, speedup=speedup, overwrite=overwrite,
                                      signals=signals)
-        return finish(mission, state, signals), state
+        return finish(mission, state, signals, progress), state
 
 
 def run(args: argparse.Namespace) -> int:

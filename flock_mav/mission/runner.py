@@ -161,6 +161,9 @@ class RunState:
     """Every stop signal, in order, until the summary was written (the first one is `interrupted`)."""
     error: str | None = None
     wall_s: float = 0.0
+    """Wall seconds from the start to every process stopped (the flight)."""
+    review_s: float | None = None
+    """Wall seconds of the review that makes the summary's figures (None: nothing flew to review)."""
 
 
 def _python() -> str:
