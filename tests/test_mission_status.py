@@ -10,9 +10,10 @@ import sys
 import time
 
 import pytest
-from mission_proc import RunProc, children_of, write_mission
+from mission_proc import RunProc, write_mission
 from pymavlink import mavutil
 
+from flock_mav import procfs
 from flock_mav.mission.run_cmd import evaluate
 from flock_mav.mission.runner import RunState
 from flock_mav.mission.spec import parse_mission
@@ -125,7 +126,7 @@ def test_a_simulator_that_dies_around_the_connect_fails_the_run_with_its_own_cau
     try:
         text, _ = p.communicate(timeout=60)
     finally:
-        left = children_of(p.pid)
+        left = procfs.children(p.pid)
         p.kill()
         p.wait()
     assert p.returncode == 1, text
