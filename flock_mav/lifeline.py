@@ -56,10 +56,13 @@ class Lifeline:
         _watch(self.read_fd, self.parent_pid, grace_s)
 
     def close(self) -> None:
-        """Close both ends (children still alive then see their parent as gone)."""
+        """Close both ends (children still alive then see their parent as gone); idempotent, so a
+        second close never closes a descriptor number that was meanwhile reused."""
         for fd in (self.read_fd, self._write_fd):
-            with contextlib.suppress(OSError):
-                os.close(fd)
+            if fd >= 0:
+                with contextlib.suppress(OSError):
+                    os.close(fd)
+        self.read_fd = self._write_fd = -1
 
 
 def watch_parent(grace_s: float = GRACE_S) -> int | None:

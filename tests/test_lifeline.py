@@ -149,3 +149,18 @@ def test_a_killed_test_process_leaves_no_simulator_of_sim_process():
         starter.kill()
         starter.wait()
     _wait_gone([pid], 15.0)
+
+
+def test_closing_a_lifeline_twice_leaves_a_reused_descriptor_alone():
+    from flock_mav.lifeline import Lifeline
+
+    line = Lifeline()
+    line.close()
+    r, w = os.pipe()  # likely the very numbers just freed
+    try:
+        line.close()
+        os.write(w, b"x")
+        assert os.read(r, 1) == b"x"
+    finally:
+        os.close(r)
+        os.close(w)
