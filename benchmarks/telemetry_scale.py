@@ -19,10 +19,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from _procstat import cpu_s, rss_mb
-
 from flock_mav.mission.control import SimControl
 from flock_mav.mission.processes import Supervisor
+from flock_mav.procfs import cpu_s, rss_mb
 
 RATE_HZ = 10.0
 

@@ -4,19 +4,19 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import math
-import os
 import sys
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, TextIO
 
 import numpy as np
 
-from flock_mav.mission.interrupts import SignalLog
+from flock_mav.atomic import write_json_atomic
 from flock_mav.mission.runner import METRICS_FILE, SUMMARY_FILE, RunState, run_mission
 from flock_mav.mission.spec import Mission, speedup_arg
+from flock_mav.signals import StopSignals
 
 NOT_FLOWN = "nothing flew"
 """The value of every criterion of a run that ended before the handover."""
@@ -50,7 +50,8 @@ def evaluate(m: Mission, state: RunState, reviewed: Any | None) -> dict[str, dic
     last = state.statuses[-1] if state.statuses else {}
     checks: dict[str, dict[str, Any]] = {}
     checks["completed"] = {"ok": state.error is None and state.interrupted is None,
-                           "value": state.error or state.interrupted or "ok"}
+                           "value": state.error or (f"interrupted by {state.interrupted}" if state.interrupted
+                                                    else "ok")}
     if state.handover_t_s is None:  # no evidence is no pass: nothing flew, so nothing held
         return checks | {name: {"ok": False, "value": NOT_FLOWN} for name in _criteria_names(m)}
     killed = {f.vehicle for f in m.faults if f.kind == "agent_kill"}
@@ -181,9 +182,14 @@ def summary_document(m: Mission, state: RunState, reviewed: Any | None = None) -
     return doc
 
 
+def _times_text(doc: dict[str, Any]) -> str:
+    review_s = doc.get("review_s")
+    return f"{doc['wall_s']:.1f} s wall" + ("" if review_s is None else f", review {review_s:.1f} s")
+
+
 def format_summary(doc: dict[str, Any]) -> str:
     """A plain-text summary table."""
-    lines = [f"mission {doc['mission']}: {'OK' if doc['ok'] else 'FAILED'} ({doc['wall_s']:.1f} s wall)"]
+    lines = [f"mission {doc['mission']}: {'OK' if doc['ok'] else 'FAILED'} ({_times_text(doc)})"]
     for name, c in doc["criteria"].items():
         lines.append(f"  {'pass' if c['ok'] else 'FAIL'}  {name:<28} {_value_text(c['value'])}")
     lines.extend(f"  {'':4}  {k:<28} {_value_text(v)}" for k, v in doc["figures"].items() if v is not None)
@@ -217,7 +223,7 @@ def print_summary(doc: dict[str, Any], stream: TextIO | None = None) -> None:
     from rich.table import Table
 
     verdict = "[bold green]OK[/]" if doc["ok"] else "[bold red]FAILED[/]"
-    table = Table(title=f"mission {doc['mission']}: {verdict} ({doc['wall_s']:.1f} s wall)", title_justify="left")
+    table = Table(title=f"mission {doc['mission']}: {verdict} ({_times_text(doc)})", title_justify="left")
     table.add_column("", no_wrap=True)
     table.add_column("criterion / figure", no_wrap=True)
     table.add_column("value", overflow="fold")
@@ -232,22 +238,20 @@ def print_summary(doc: dict[str, Any], stream: TextIO | None = None) -> None:
     Console(file=stream).print(table)
 
 
-def write_json_atomic(path: Path, doc: Any, **dumps: Any) -> None:
-    """Write `doc` as JSON to `path` so that a reader (or a crash) never finds half a file."""
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(doc, default=str, **dumps), encoding="utf-8")
-    os.replace(tmp, path)
-
-
-def finish(mission: Mission, state: RunState, signals: SignalLog | None = None) -> dict[str, Any]:
-    """After the flight: review the run folder, write metrics.json and summary.json (`signals`: the
-    stop signals, recorded until the summary is written)."""
+def finish(mission: Mission, state: RunState, signals: StopSignals | None = None,
+           progress: Callable[[str], None] = print) -> dict[str, Any]:
+    """After the flight: review the run folder (its time in `state.review_s`), write metrics.json and
+    summary.json (`signals`: the stop signals, recorded until the summary is written)."""
     reviewed = None
     if state.handover_t_s is not None:
+        if state.interrupted or state.error:  # the processes have ended; the summary is not there yet
+            progress("stopped; reviewing the logs for the summary ...")
+        t0 = time.monotonic()
         try:
             reviewed = review_run(Path(state.out_dir), mission)
         except Exception as exc:  # the flight happened; a review failure is reported, not fatal
             state.error = state.error or f"review failed: {type(exc).__name__}: {exc}"
+        state.review_s = round(time.monotonic() - t0, 3)
     if reviewed is not None:
         from flock_mav.review.analyze import metrics_document
 
@@ -263,10 +267,10 @@ def fly_and_finish(path: str | Path, out_dir: str | Path | None, progress: Calla
                    speedup: float | None = None, overwrite: bool = False) -> tuple[dict[str, Any], RunState]:
     """Fly a mission file and write its metrics.json and summary.json; every stop signal from the start
     to the written summary is recorded, none cuts the review or the summary short."""
-    with SignalLog() as signals:
+    with StopSignals() as signals:
         mission, state = run_mission(path, out_dir, progress, speedup=speedup, overwrite=overwrite,
                                      signals=signals)
-        return finish(mission, state, signals), state
+        return finish(mission, state, signals, progress), state
 
 
 def run(args: argparse.Namespace) -> int:

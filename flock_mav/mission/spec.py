@@ -29,6 +29,7 @@ from flock_mav.obstacles import ConvexPolygon, Disc, Obstacle
 from flock_mav.protocol.frames import thesis_to_ned
 from flock_mav.protocol.geodesy import GeoPoint
 from flock_mav.protocol.identity import UNIQUE_SYSIDS
+from flock_mav.schedule.rate_bound import free_k_bound, free_look_intervals_s
 from sim_vehicle.config import (
     LOOK_TRIGGERS,
     PERCEPTION_SOURCES,
@@ -38,6 +39,7 @@ from sim_vehicle.config import (
     check_k,
     check_perception,
     check_rate,
+    check_seed,
     check_sensing,
     check_share,
     check_speedup,
@@ -90,7 +92,11 @@ class Vehicles:
 
 @dataclass(frozen=True)
 class Schedule:
-    """Who looks when: `free` (each agent at its own rate), or the simulator's fsync/ssync/async."""
+    """Who looks when: `free` (each agent at its own rate), or the simulator's fsync/ssync/async.
+
+    k: Definition 8's bound. With `free` it defaults to the bound the rates imply (`free_k`), and a
+    smaller one is refused unless allow_unsound_k (a study of what the detector then does).
+    """
 
     kind: str = "free"
     k: int = 1
@@ -103,6 +109,16 @@ class Schedule:
     seed: int = 0
     arrive_share: float = 0.0
     """The simulator's rule for a Move's end (sim_vehicle README, Schedules): 0 = within 0.2 m."""
+    allow_unsound_k: bool = False
+
+    def free_k(self) -> int:
+        """The k that free-running agents at these rates realize at most: ceil(T_max / T_min)
+        (flock_mav.schedule.rate_bound; docs/thesis-notes.md, free-running agents)."""
+        return free_k_bound(self.rate_spread, self.jitter, self.rate_hz)
+
+    def look_intervals_s(self) -> tuple[float, float]:
+        """[T_min, T_max] of every Look interval of a free-running agent."""
+        return free_look_intervals_s(self.rate_hz, self.rate_spread, self.jitter)
 
 
 @dataclass(frozen=True)
@@ -252,7 +268,15 @@ def parse_mission(raw: dict[str, Any], file: str = "<mission>") -> Mission:
         kind=s.choice("kind", SCHEDULES, "free"), k=s.integer("k", 1), rate_hz=s.number("rate_hz", 2.0),
         rate_spread=s.number("rate_spread", 0.0), jitter=s.number("jitter", 0.1), speedup=s.number("speedup", 1.0),
         lockstep=s.get("lockstep", bool, False), seed=s.integer("seed", 0), arrive_share=s.number("arrive_share", 0.0),
+        allow_unsound_k=s.get("allow_unsound_k", bool, False),
     )
+    if schedule.kind == "free" and "k" not in s.table:
+        with _as_mission_error(file):
+            check_rate("schedule.rate_hz", schedule.rate_hz)
+            for share in ("rate_spread", "jitter"):
+                check_share(f"schedule.{share}", getattr(schedule, share))
+        with _as_mission_error(file, "schedule."):
+            schedule = dataclasses.replace(schedule, k=schedule.free_k())
     s.done()
 
     se = top.table_of("sensing")
@@ -311,7 +335,15 @@ def _params(m: Mission, alg: Any, p: dict[str, Any]) -> Any:
         if hasattr(params, "k") and "k" not in p:
             params = params_from_mapping(alg.Params, {**p, "k": m.schedule.k}, where=f"{file}: algorithm.params")
     except ParameterError as exc:
-        raise MissionError(file, exc.parameter.removeprefix(f"{file}: "), exc.rule) from None
+        name = exc.parameter.removeprefix(f"{file}: ")
+        if not name.startswith("algorithm.params"):  # a rule between fields, checked by the Params themselves
+            name = f"algorithm.params.{name}"
+        derived = f" (with k = {m.schedule.k} from schedule.k)" if "k" not in p and "k" in exc.rule else ""
+        raise MissionError(file, name, exc.rule + derived) from None
+    _check_free_k(file, m.schedule, "algorithm.params.k", getattr(params, "k", None))
+    if m.schedule.kind == "free" and getattr(params, "model", "async") != "async":
+        raise MissionError(file, "algorithm.params.model", f"free-running agents are asynchronous: must be 'async' "
+                           f"(the detector's 2k rule), got {params.model!r}")
     names = {f.name for f in dataclasses.fields(params)}
     if m.sensing.noise_m > 0 and "still_m" in names and "still_m" not in p:
         # Algorithm 1 with noise (docs/thesis-notes.md): a motionless vehicle seems to move by about
@@ -360,6 +392,8 @@ def validate_mission(m: Mission) -> None:
         for name in ("rate_spread", "jitter", "arrive_share"):
             check_share(f"schedule.{name}", getattr(s, name))
         check_speedup("schedule.speedup", s.speedup)
+        check_seed("schedule.seed", s.seed, used=len(m.faults))  # fault i draws with seed + i
+        check_seed("vehicles.seed", m.vehicles.seed)
         check_sensing("sensing.range_m", math.inf if m.sensing.range_m is None else m.sensing.range_m,
                       "sensing.noise_m", m.sensing.noise_m)
         check_altitude("vehicles.altitude_m", m.vehicles.altitude_m)
@@ -367,6 +401,7 @@ def validate_mission(m: Mission) -> None:
         check_perception("perception", p.source, p.look, p.rate_hz, p.latency_ms, p.loss,
                          math.inf if p.range_m is None else p.range_m)
     _check_perception(m)
+    _check_free_k(file, s, "schedule.k", s.k)
     with _as_mission_error(file, "vehicles."):
         starts = m.vehicles.positions()  # a random layout that cannot be placed: ParameterError("layout")
     start_field = (lambda i: f"vehicles.start[{i}]") if m.vehicles.start else (lambda i: "vehicles.spacing_m")
@@ -400,6 +435,22 @@ def _check_perception(m: Mission) -> None:
     if m.sensing.noise_m > 0 or m.sensing.range_m is not None:
         raise MissionError(file, "sensing", "is the simulator's sensor; with telemetry, the radio's range is "
                            "perception.range_m (fixes carry no sensor noise)")
+
+
+def _check_free_k(file: str, s: Schedule, name: str, k: int | None) -> None:
+    """With free-running agents, k (and so Algorithm 1's threshold) may not be below what the rates imply."""
+    if s.kind != "free" or s.allow_unsound_k or k is None:
+        return
+    with _as_mission_error(file, "schedule."):
+        bound = s.free_k()
+    if k >= bound:
+        return
+    t_min, t_max = s.look_intervals_s()
+    raise MissionError(file, name, f"is {k}, below the k = {bound} that free-running agents at rate_hz = "
+                       f"{s.rate_hz:g}, rate_spread = {s.rate_spread:g}, jitter = {s.jitter:g} can realize: "
+                       f"ceil(T_max / T_min) = ceil({t_max:.4f} / {t_min:.4f}) (Definition 8; with a smaller k "
+                       f"Algorithm 1 suspects correct robots). Leave k out to use the bound, or set "
+                       f"schedule.allow_unsound_k = true to measure what happens")
 
 
 _OVERRIDES = {"speedup": ("schedule", "speedup", "--speedup"), "lockstep": ("schedule", "lockstep", "--lockstep"),
