@@ -74,7 +74,7 @@ def test_each_agent_gets_its_swarm_port_look_trigger_latency_and_silence(tmp_pat
 
 
 def test_own_clock_agents_get_the_free_schedules_own_rates(tmp_path):
-    p = _variant(tmp_path, 'kind = "free"', 'kind = "free"\nrate_spread = 0.3')
+    p = _variant(tmp_path, 'kind = "free"', 'kind = "free"\nrate_spread = 0.3\nallow_unsound_k = true')
     m = load_mission(p)
     runner = MissionRunner(m, tmp_path)
     rates = [float((a := runner._perception_args(i, {"swarm_port": 1}))[a.index("--look-rate") + 1])
