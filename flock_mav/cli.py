@@ -8,7 +8,7 @@ import sys
 from collections.abc import Sequence
 
 from flock_mav.errors import FlockMavError
-from flock_mav.lifeline import watch_parent
+from flock_mav.lifeline import GRACE_S, watch_parent
 
 # subcommand -> (module, one-line help). Each module has add_arguments(parser) and run(args) -> int.
 _COMMANDS: dict[str, tuple[str, str]] = {
@@ -38,11 +38,17 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     return parser
 
 
+ORPHANED_RUN_GRACE_S = 120.0
+"""How long `flock-mav run` whose parent died may take to review its flight and write its summary."""
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the `flock-mav` script; returns the process exit code."""
-    watch_parent()  # started by a runner, a sweep or a benchmark: end with it
     argv = list(sys.argv[1:] if argv is None else argv)
     command = next((a for a in argv if not a.startswith("-")), None)
+    # Started by a runner, a sweep or a benchmark: end with it. An orphaned run stops its processes
+    # at once, then gets time to review its logs and write its summary.
+    watch_parent(ORPHANED_RUN_GRACE_S if command == "run" else GRACE_S)
     prog = f"flock-mav {command}" if command in _COMMANDS else "flock-mav"
     try:  # building the parser imports the subcommand's module (seconds): a Ctrl-C there is one line too
         args = build_parser(command if command in _COMMANDS else None).parse_args(argv)

@@ -164,3 +164,33 @@ def test_closing_a_lifeline_twice_leaves_a_reused_descriptor_alone():
     finally:
         os.close(r)
         os.close(w)
+
+
+def test_a_run_whose_parent_dies_stops_its_processes_and_still_writes_its_summary(tmp_path):
+    mission = tmp_path / "m.toml"
+    mission.write_text(MISSION)
+    out = tmp_path / "run"
+    parent = subprocess.Popen([sys.executable, "-c", textwrap.dedent(f"""
+        import subprocess, sys, time
+        from flock_mav.lifeline import Lifeline
+        line = Lifeline()
+        run = subprocess.Popen([sys.executable, "-m", "flock_mav", "run", {str(mission)!r}, "--out", {str(out)!r}],
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, pass_fds=line.pass_fds,
+                               env=line.env())
+        print(run.pid, flush=True)
+        time.sleep(600)
+    """)], stdout=subprocess.PIPE, text=True)
+    try:
+        runner = int(parent.stdout.readline())
+        deadline = time.monotonic() + 60
+        while len(kids := procfs.children(runner)) < 3:
+            assert time.monotonic() < deadline, "the runner never started its simulator and agents"
+            time.sleep(0.1)
+        time.sleep(1.0)
+    finally:
+        parent.kill()
+        parent.wait()
+    _wait_gone(kids, 15.0)
+    _wait_gone([runner], 60.0)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["interrupted"] == "SIGTERM"
