@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import heapq
 import itertools
-import json
 import math
 import os
 import selectors
@@ -23,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from flock_mav.atomic import write_json_atomic
 from flock_mav.errors import ParameterError
 from flock_mav.protocol import codec
 from flock_mav.protocol.dialect import mavlink, parser
@@ -608,6 +608,4 @@ _OPS: dict[str, Callable[[Simulation, dict[str, Any]], dict[str, Any] | Deferred
 
 def write_ready_file(path: Path, info: dict[str, Any]) -> None:
     """Write `info` as JSON to `path` atomically (readers never see half a file)."""
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(info, indent=1), encoding="utf-8")
-    os.replace(tmp, path)
+    write_json_atomic(path, info, indent=1)
