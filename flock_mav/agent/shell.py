@@ -11,7 +11,6 @@ from __future__ import annotations
 import contextlib
 import json
 import select
-import signal
 import sys
 import time
 from pathlib import Path
@@ -20,6 +19,7 @@ from typing import IO, Any
 from flock_mav.agent.core import AgentCore, Outgoing
 from flock_mav.protocol.dialect import mavutil_connection
 from flock_mav.protocol.identity import AGENT_COMPID
+from flock_mav.signals import StopSignals
 
 DEFAULT_SYSID = 1
 """Our source system until the vehicle's HEARTBEAT tells its own (ArduPilot's default SYSID_THISMAV)."""
@@ -71,16 +71,16 @@ class AgentProcess:
     def run(self, duration_s: float | None = None) -> dict[str, Any]:
         """Serve until signalled (or `duration_s`); returns the last status record."""
 
-        def on_signal(signum: int, _frame: Any) -> None:
-            self.stop_reason = signal.Signals(signum).name
-
-        signal.signal(signal.SIGTERM, on_signal)
-        signal.signal(signal.SIGINT, on_signal)
+        stops = StopSignals()  # SIGTERM, SIGINT, SIGHUP: recorded, and the wait below wakes at once
+        stops.install()
         t0 = time.monotonic()
         next_tick = t0
         self._record("start", connect=self.connect)
         try:
             while self.stop_reason is None:
+                if stops.first is not None:
+                    self.stop_reason = stops.first
+                    break
                 now = time.monotonic()
                 if duration_s is not None and now - t0 >= duration_s:
                     self.stop_reason = "duration"
@@ -98,7 +98,8 @@ class AgentProcess:
                     self._drain_swarm()
                 msg = self.conn.recv_msg()
                 if msg is None:
-                    ports = [self.conn.port] + ([self.swarm_conn.port] if self.swarm_conn is not None else [])
+                    ports = [self.conn.port, stops.fileno()] + (
+                        [self.swarm_conn.port] if self.swarm_conn is not None else [])
                     with contextlib.suppress(InterruptedError, OSError, ValueError):
                         select.select(ports, [], [], POLL_S)
                     continue
@@ -109,6 +110,7 @@ class AgentProcess:
                     note = self.core.notes.pop(0)
                     self._record(note.pop("event"), **note)
         finally:
+            stops.restore()
             last = self._record("stop", reason=self.stop_reason, received=self.received)
             if self.log is not None:
                 self.log.close()
