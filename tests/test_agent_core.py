@@ -229,3 +229,25 @@ def test_heartbeat_when_activity_changes_and_at_one_hertz_of_the_vehicles_clock(
     times = _frames(*(mavlink.MAVLink_system_time_message(0, t) for t in (400, 900, 1100, 1600, 2150)))
     beats = [any(o.name == "HEARTBEAT" for o in core.receive(m, 0.0)) for m in times]
     assert beats == [False, False, True, False, True]
+
+
+def test_look_intervals_outside_the_bound_the_k_came_from_are_counted_and_told():
+    """Free-running agents: k (Algorithm 1's threshold) comes from [T_min, T_max] of the Look intervals
+    (docs/thesis-notes.md); the agent checks its own Looks against it, on its vehicle's clock."""
+    core = _flying_core(look_interval_s=(0.18, 0.22), look_tolerance_s=0.02)
+    for sid, t_ms in enumerate([1000, 1200, 1420, 1500, 1900, 2100], start=1):
+        recs = split(WireSnapshot(sid, t_ms, np.array([0.0, 0.0, -10.0]), np.array([[1.0, 0.0, -10.0]]),
+                                  np.zeros((0, 3))))
+        msgs = [mavlink.MAVLink_flock_snapshot_message(
+            int(r["time_boot_ms"]), int(r["snapshot_id"]), float(r["own_x"]), float(r["own_y"]), float(r["own_z"]),
+            int(r["robot_count"]), int(r["obstacle_count"]), int(r["part_index"]), int(r["part_count"]),
+            int(r["count"]), r["x"].tolist(), r["y"].tolist(), r["z"].tolist()) for r in recs]
+        for f in _frames(*msgs):
+            _sent(core, f, t_ms / 1000)
+    assert core.stats.activations == 6
+    warnings = [n for n in core.notes if n["event"] == "look_rate"]
+    assert core.stats.look_rate_violations == 2 == len(warnings)  # 1420 is within the 20 ms tolerance
+    assert "0.080 s" in warnings[0]["warning"] and "below T_min" in warnings[0]["warning"]
+    assert "0.400 s" in warnings[1]["warning"] and "above T_max" in warnings[1]["warning"]
+    assert warnings[1]["too_short"] == 1 and warnings[1]["too_long"] == 1
+    assert _flying_core().rate_monitor is None  # no bound given: nothing checked

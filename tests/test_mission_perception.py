@@ -103,3 +103,18 @@ def test_lockstep_cannot_serve_telemetry_perception_flag_or_world(tmp_path):
     assert exc.value.field.startswith("--lockstep")
     with pytest.raises(Exception, match="lockstep"):
         world_from_mapping({"perception": {"source": "telemetry"}}, lockstep=True)
+
+
+def test_free_running_agents_are_told_the_look_intervals_their_k_came_from(tmp_path):
+    from flock_mav.agent.cli import _look_interval
+    from flock_mav.errors import ParameterError
+
+    m = load_mission(MISSIONS / "free-running.toml")
+    (arg,) = MissionRunner(m, tmp_path)._perception_args(0, {})
+    name, _, value = arg.partition("=")
+    t_min, t_max, tolerance = _look_interval(value)
+    assert name == "--look-interval" and (t_min, t_max) == pytest.approx(m.schedule.look_intervals_s())
+    assert tolerance == pytest.approx(0.02)  # one frame of the simulator, on which its free schedule Looks
+    for bad in ("0.2,0.1,0", "0.1,0.2", "0.1,0.2,0.5", "a,b,c"):
+        with pytest.raises(ParameterError, match="--look-interval"):
+            _look_interval(bad)

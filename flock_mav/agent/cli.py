@@ -46,6 +46,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    "LOCAL_POSITION_NED are fixes too)")
     p.add_argument("--obstacles-json", default="[]", help="with telemetry: the obstacle map, a JSON list of "
                    '{"type": "disc", "lat_deg", "lon_deg", "radius_m"} or {"type": "polygon", "vertices_latlon"}')
+    p.add_argument("--look-interval", default="", metavar="T_MIN,T_MAX,TOLERANCE",
+                   help="seconds: the Look intervals this agent's k was derived from (free-running agents); each "
+                   "Look outside [T_min - tolerance, T_max + tolerance] is logged as a warning")
     p.add_argument("--log", help="append JSON Lines status records to this file")
     p.add_argument("--duration", type=float, help="stop after this many wall seconds")
 
@@ -106,13 +109,30 @@ def build_core(args: argparse.Namespace) -> AgentCore:
             shared = GeoPoint(lat, lon, alt)
         except (ValueError, ParameterError):
             raise ParameterError("--shared-origin", "use LAT,LON,ALT (degrees, metres)", args.shared_origin) from None
+    interval = _look_interval(args.look_interval)
     config = AgentConfig(altitude_m=args.altitude, path_latlon=parse_path(args.path), sysid=args.sysid,
                          perception=args.perception, look=args.look, look_rate_hz=args.look_rate,
                          look_jitter=args.look_jitter, silence_s=args.silence,
                          latency_s=args.latency_ms / 1000.0, keep_silent=not args.forget_silent,
                          range_m=args.range, seed=args.seed, obstacles_latlon=obstacles,
-                         shared_origin=shared)
+                         shared_origin=shared, look_interval_s=interval[:2] if interval else None,
+                         look_tolerance_s=interval[2] if interval else 0.0)
     return AgentCore(alg, params, config)
+
+
+def _look_interval(text: str) -> tuple[float, float, float] | None:
+    """--look-interval T_MIN,T_MAX,TOLERANCE, checked as the monitor checks it."""
+    if not text:
+        return None
+    from flock_mav.schedule.rate_bound import LookRateMonitor
+
+    try:
+        t_min, t_max, tol = (float(v) for v in text.split(","))
+        LookRateMonitor(t_min, t_max, tol)
+    except (ValueError, ParameterError):
+        raise ParameterError("--look-interval", "use T_MIN,T_MAX,TOLERANCE: seconds, 0 < T_MIN <= T_MAX, "
+                             "0 <= TOLERANCE < T_MIN", text) from None
+    return t_min, t_max, tol
 
 
 def _obstacles(text: str) -> tuple[dict[str, object], ...]:

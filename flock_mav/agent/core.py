@@ -29,6 +29,7 @@ from flock_mav.protocol.geodesy import GeoPoint, TangentPlane
 from flock_mav.protocol.identity import AGENT_COMPID, AUTOPILOT_COMPID
 from flock_mav.protocol.modes import CopterMode
 from flock_mav.protocol.snapshot import Assembler, WireSnapshot
+from flock_mav.schedule.rate_bound import LookRateMonitor
 
 MAV_MODE_FLAG_SAFETY_ARMED = 128
 MAV_FRAME_LOCAL_NED = 1
@@ -80,6 +81,8 @@ class AgentStats:
     link_losses: int = 0
     answers_repeated: int = 0
     """Answers sent again because the simulator resent their snapshot (the first was lost or late)."""
+    look_rate_violations: int = 0
+    """Look intervals outside the [T_min, T_max] the agent's k was derived from (look_interval_s)."""
 
     def as_dict(self, assembler: Assembler) -> dict[str, int]:
         return {**self.__dict__, "snapshots_dropped": assembler.dropped, "parts_malformed": assembler.malformed}
@@ -110,6 +113,11 @@ class AgentConfig:
     shared_origin: GeoPoint | None = None
     """The common origin of every vehicle's LOCAL_NED, if there is one: then neighbours'
     LOCAL_POSITION_NED on the swarm channel are fixes too."""
+    look_interval_s: tuple[float, float] | None = None
+    """[T_min, T_max] of this agent's Look intervals that its k (Algorithm 1's threshold) was derived
+    from (free-running agents, docs/thesis-notes.md): each new Look is checked, a violation logged."""
+    look_tolerance_s: float = 0.0
+    """Slack of that check: the Look times' own granularity (the simulator's frame)."""
     obstacles_latlon: tuple[dict[str, Any], ...] = ()
     """telemetry: the obstacle map (a real companion's known map), each {"type": "disc", "lat_deg",
     "lon_deg", "radius_m"} or {"type": "polygon", "vertices_latlon": [[lat, lon], ...]}; at a Look the
@@ -206,6 +214,8 @@ class AgentCore:
         self._answer: list[Outgoing] = []
         """The last snapshot answered and its answer (setpoint and beliefs), repeated if it is resent."""
         self.notes: list[dict[str, Any]] = []  # things worth a line in the agent's log (faults received)
+        self.rate_monitor = (None if c.look_interval_s is None
+                             else LookRateMonitor(*c.look_interval_s, tolerance_s=c.look_tolerance_s))
 
     def belief_summary(self) -> dict[str, Any]:
         """What the last activation believed, for status lines: leader or not, how many suspected."""
@@ -500,6 +510,9 @@ class AgentCore:
             return []
         self.memory = result.memory
         self.stats.activations += 1
+        if self.rate_monitor is not None and (v := self.rate_monitor.look(time_boot_ms / 1000)) is not None:
+            self.stats.look_rate_violations += 1
+            self.notes.append({"event": "look_rate", "warning": v.describe(), **self.rate_monitor.counters()})
         self.last_report = result.report
         self._last_own = snapshot.own
         self.last_destination = dest

@@ -28,6 +28,10 @@ TICK_S = 1.0
 MAX_SWARM_PER_POLL = 1000
 
 
+RATE_WARNINGS_SHOWN = 10
+"""Look-rate violations told on stderr (the agent's .log); every one is in its JSON Lines log."""
+
+
 class AgentProcess:
     """One agent on one MAVLink connection string (e.g. `udpout:127.0.0.1:14551`)."""
 
@@ -108,6 +112,8 @@ class AgentProcess:
                     self._send(out)
                 while self.core.notes:
                     note = self.core.notes.pop(0)
+                    if note["event"] == "look_rate" and self.core.stats.look_rate_violations <= RATE_WARNINGS_SHOWN:
+                        print(f"warning: {note['warning']}", file=sys.stderr, flush=True)
                     self._record(note.pop("event"), **note)
         finally:
             stops.restore()

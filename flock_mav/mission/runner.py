@@ -32,6 +32,7 @@ from flock_mav.mission.processes import Child, Supervisor
 from flock_mav.mission.spec import Fault, Mission, load_mission, with_overrides
 from flock_mav.mission.world import obstacles_latlon, path_latlon, world_document, write_toml
 from flock_mav.signals import StopSignals
+from sim_vehicle.config import SimConfig
 
 FAULT_TOLERANT = ("ft", "fr", "fr-mc")
 """Algorithms that detect crashes by stillness: with telemetry they keep silent neighbours (the crash model)."""
@@ -253,7 +254,10 @@ class MissionRunner:
         for telemetry (own-clock: vehicle i's own rate, rate_hz (1 + rate_spread u_i), as the free schedule)."""
         p, s = self.m.perception, self.m.schedule
         if not p.telemetry:
-            return []
+            if s.kind != "free":
+                return []
+            t_min, t_max = s.look_intervals_s()  # the simulator's free schedule Looks on its frames
+            return [f"--look-interval={t_min!r},{t_max!r},{1.0 / SimConfig.control_hz!r}"]
         argv = ["--perception", "telemetry", "--swarm", f"udpout:127.0.0.1:{vehicle['swarm_port']}",
                 "--look", p.look, "--silence", repr(p.silence_s), "--latency-ms", repr(p.latency_ms)]
         if p.range_m is not None:
