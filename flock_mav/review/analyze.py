@@ -22,6 +22,7 @@ from flock_mav.metrics import agreement as agr
 from flock_mav.metrics import detection as det
 from flock_mav.metrics import formation as form
 from flock_mav.metrics import link_health, motion, safety
+from flock_mav.metrics import perception as perc
 from flock_mav.metrics import schedule_audit as sched
 from flock_mav.review.record import RunRecord
 
@@ -270,7 +271,7 @@ def _detection(record: RunRecord, opts: ReviewOptions) -> tuple[dict[str, Any] |
     per = det.by_observer(obs)
     timeline = {p: {s: det.suspicion_intervals(lst, s, record.end_t) for s in sorted(set().union(*(o.suspected
                 for o in lst)))} for p, lst in per.items()}
-    return out, {"timeline": timeline, "detections": dets}, detected_at
+    return out, {"timeline": timeline, "detections": dets, "mistakes": ms}, detected_at
 
 
 def _agreement(record: RunRecord) -> tuple[dict[str, Any] | None, dict[str, Any]]:
@@ -390,6 +391,34 @@ def _flocking(record: RunRecord, grid: np.ndarray, frames: np.ndarray, opts: Rev
     }
 
 
+def _perception(record: RunRecord, opts: ReviewOptions, mistakes: list[det.Mistake]) -> dict[str, Any] | None:
+    """The perception source and, for telemetry, fix ages at Looks and the false suspicions after stale fixes."""
+    p = record.perception
+    if p is None:
+        return None
+    out: dict[str, Any] = {"source": p["source"]}
+    if p["source"] != "telemetry":
+        return out
+    out.update({n: p[n] for n in ("look", "rate_hz", "latency_ms", "loss", "range_m", "silence_s")})
+    looks = sorted(record.agent_looks, key=lambda lk: (lk.observer, lk.t_s))
+    figs = perc.look_figures(looks)
+    out["looks"] = {**figs, "per_observer": {record.label(o): v for o, v in figs["per_observer"].items()}}
+    times: dict[int, list[float]] = {}
+    silent: dict[int, list[int]] = {}
+    for lk in looks:
+        times.setdefault(lk.observer, []).append(lk.t_s)
+        silent.setdefault(lk.observer, []).append(lk.silent)
+    threshold = detector_threshold(record, opts) or 1
+    checks = perc.stale_checks(mistakes, times, silent, record.swarm_fixes, float(p["silence_s"]), threshold)
+    out["false_suspicions_checked"] = len(checks)
+    out["suspicions_after_stale_fixes"] = sum(1 for c in checks if c.stale)
+    out["suspicions_unknown_fixes"] = sum(1 for c in checks if c.stale is None)
+    out["stale_rule"] = (f"the suspect's latest fix at the observer aged >= silence_s = {p['silence_s']:g} s at some "
+                         f"time in the {threshold} Looks before the suspicion (its swarm tlog)")
+    out["suspicions"] = checks[:200]
+    return out
+
+
 def review(record: RunRecord, options: ReviewOptions | None = None) -> Review:
     """Compute every metric the record supports; sections without the data they need are None."""
     opts = options or ReviewOptions()
@@ -447,6 +476,7 @@ def review(record: RunRecord, options: ReviewOptions | None = None) -> Review:
         "motion": _motion(record, opts, moves, grid, frames),
         "flocking": _flocking(record, grid, frames, opts),
         "links": links,
+        "perception": _perception(record, opts, det_series.get("mistakes", [])),
     }
     series = {"t": grid, "frames": frames, "separation": sep, "clearance": clr, "formation": form_series,
               "detection": det_series, "agreement": agr_series}

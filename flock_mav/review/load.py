@@ -17,6 +17,7 @@ from flock_mav.errors import FlockMavError, ParameterError, PeerError
 from flock_mav.protocol.geodesy import GeoPoint
 from flock_mav.review.engine_trace import is_engine_trace, read_engine_trace
 from flock_mav.review.mavlink_record import record_from_scans
+from flock_mav.review.perception import add_telemetry
 from flock_mav.review.record import Corruption, RunRecord
 from flock_mav.review.tlog import scan
 
@@ -42,6 +43,7 @@ def apply_mission(record: RunRecord, mission: Any) -> None:
     p = mission.params
     record.params = dataclasses.asdict(p) if dataclasses.is_dataclass(p) and not isinstance(p, type) else {}
     record.path = tuple(mission.leader.waypoints)
+    record.perception = dataclasses.asdict(mission.perception)
     if not record.corruptions:
         record.corruptions = [Corruption(f.at_s, f.end_s if f.end_s is not None else record.end_t,
                                          tuple(f.vehicles) or ((f.vehicle,) if isinstance(f.vehicle, int) else ()),
@@ -56,9 +58,12 @@ def _from_folder(folder: Path) -> RunRecord:
     mission, why = _mission(missions[0]) if missions else (None, None)
     if tlogs:
         origin = GeoPoint(mission.origin.lat_deg, mission.origin.lon_deg, mission.origin.alt_m) if mission else None
-        record = record_from_scans([scan(p) for p in tlogs], source="run folder", origin=origin)
+        scans = [scan(p) for p in tlogs]
+        record = record_from_scans(scans, source="run folder", origin=origin)
         if mission is not None:
             apply_mission(record, mission)
+            if mission.perception.telemetry:
+                add_telemetry(record, folder, scans)
     elif traces:
         record = read_engine_trace(traces[0])
     else:

@@ -360,6 +360,8 @@ def record_from_scans(scans: list[TlogScan], source: str = "tlog", origin: GeoPo
         links=[link_of(s, t0) for s in live if not is_truth(s)] or [link_of(s, t0) for s in live],
         notes=[note_of(s, t0) for s in scans],
     )
+    record.t0_us = t0
+    record.sim_epoch_s = None if epoch is None else (epoch - t0) / 1e6
     record.activations = _beliefs(live, t0, t0 if epoch is None else epoch, record, home, ev, match_m)
     if ev.looks:
         record.looks = sorted((t, v) for (v, _), t in ev.looks.items())

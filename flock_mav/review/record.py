@@ -150,6 +150,16 @@ class RunRecord:
     """The tangent plane's origin (lat_deg, lon_deg) for MAVLink logs."""
     remarks: list[str] = field(default_factory=list)
     """What the reader had to assume, for the report."""
+    perception: dict[str, Any] | None = None
+    """The mission's [perception] (source, look, radio rate/latency/loss/range, silence_s), when known."""
+    sim_epoch_s: float | None = None
+    """The record time at which the simulator's clock (time_boot_ms, agents' sim_time_ms) read zero."""
+    t0_us: int | None = None
+    """The tlog stamp of record time zero."""
+    agent_looks: list[Any] = field(default_factory=list)
+    """Telemetry perception: every agent's `look` records (flock_mav.metrics.perception.LookRecord)."""
+    swarm_fixes: dict[tuple[int, int], Any] = field(default_factory=dict)
+    """(receiver, sender) vehicle -> sorted record times of the sender's fixes the receiver's radio delivered."""
     exact_breakpoints: bool = False
     """True when tracks hold every point where motion changes (engine): minima between samples are exact."""
 
