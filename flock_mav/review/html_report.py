@@ -12,7 +12,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from flock_mav.review.analyze import Review
-from flock_mav.review.table import rows
+from flock_mav.review.table import perception_rows, rows
 
 _STYLE = """
 body { font-family: sans-serif; margin: 2em; max-width: 1100px; color: #222; }
@@ -66,6 +66,13 @@ def report(reviews: Sequence[Review], pngs: Sequence[dict[str, bytes]], title: s
                          f"{html.escape(note.detail)}</p>")
         for remark in rv.record.remarks:
             parts.append(f"<p>{html.escape(remark)}</p>")
+        tele = perception_rows(rv.metrics)
+        if tele:  # telemetry runs only
+            pe = rv.metrics["perception"]
+            parts.append("<h3>telemetry perception</h3>")
+            parts.append(f"<p>{html.escape(pe['stale_rule'])}</p><table>")
+            parts.extend(f"<tr><td>{html.escape(n)}</td><td>{html.escape(v)}</td></tr>" for _, n, v in tele)
+            parts.append("</table>")
         for key, data in images.items():
             b64 = base64.b64encode(data).decode("ascii")
             parts.append(f"<h3>{html.escape(key)}</h3><img alt='{html.escape(key)}' src='data:image/png;base64,{b64}'>")

@@ -40,6 +40,8 @@ def rows(m: dict[str, Any]) -> list[Row]:
     if m.get("algorithm"):
         out.append((run, "algorithm", f"{m['algorithm']} ({m.get('model') or '?'}, k = {m.get('k')})"))
     out.append((run, "robots", str(m["robots"])))
+    if m.get("perception"):
+        out.append((run, "perception", perception_source(m["perception"])))
     out.append((run, "duration", _num(m["duration"], tu or "engine time units")))
     crashes = ", ".join(f"{c['robot']}@{c['t']:.4g}" for c in m["crashes"]) or "none"
     out.append((run, "crashes", crashes))
@@ -157,6 +159,7 @@ def rows(m: dict[str, Any]) -> list[Row]:
         out.append((s, "connected groups, final / max", f"{fl['groups_final']} / {fl['groups_max']}"))
         out.append((s, "polarization, final", _num(fl["polarization_final"])))
         out.append((s, "progress along F", _num(fl["progress_final_m"], "m")))
+    out.extend(perception_rows(m))
     for i, link in enumerate(m.get("links", [])):
         s = f"link {i + 1}"
         senders = link["senders"]
@@ -171,6 +174,45 @@ def rows(m: dict[str, Any]) -> list[Row]:
             ended = _num(worst["heartbeat_max_gap_at_s"], "s")
             out.append((s, "longest heartbeat gap",
                         f"{_num(worst['heartbeat_max_gap_s'], 's')} (sysid {worst['sysid']}, ended at {ended})"))
+    return out
+
+
+def perception_source(pe: dict[str, Any]) -> str:
+    """How agents saw their neighbours, in one line: the source and, for telemetry, the Look trigger and radio."""
+    if pe["source"] != "telemetry":
+        return pe["source"]
+    rng = "all" if pe.get("range_m") is None else _num(pe["range_m"], "m")
+    return (f"telemetry (Looks: {pe['look']}; radio {_num(pe['rate_hz'], 'Hz')}, {_num(pe['latency_ms'], 'ms')} "
+            f"latency, {_num(100 * pe['loss'])} % loss, range {rng}; silent after {_num(pe['silence_s'], 's')})")
+
+
+def _spread(x: dict[str, Any], unit: str) -> str:
+    return f"{_num(x['median'])} / {_num(x['p99'])} / {_num(x['max'], unit)}"
+
+
+def perception_rows(m: dict[str, Any]) -> list[Row]:
+    """The telemetry section's rows (none for sensor runs)."""
+    pe = m.get("perception") or {}
+    if pe.get("source") != "telemetry" or not pe.get("looks"):
+        return []
+    s = "telemetry perception"
+    o = pe["looks"]["overall"]
+    out = [(s, "Looks (that waited for news)", f"{o['looks']} ({o['looks_waited']})"),
+           (s, "Looks with a silent neighbour", str(o["looks_with_silent"])),
+           (s, "fix age at a Look, median / p99 / max", _spread(o["fix_age_s"], "s")),
+           (s, "wait at a Look, median / p99 / max", _spread(o["wait_s"], "s"))]
+    for who, f in pe["looks"]["per_observer"].items():
+        out.append((s, f"{who}: Looks, fix age max, wait max",
+                    f"{f['looks']}, {_num(f['fix_age_s']['max'], 's')}, {_num(f['wait_s']['max'], 's')}"))
+    out.append((s, "false suspicions after stale fixes",
+                f"{pe['suspicions_after_stale_fixes']} of {pe['false_suspicions_checked']}"
+                + (f" ({pe['suspicions_unknown_fixes']} without fixes to check)" if pe["suspicions_unknown_fixes"]
+                   else "")))
+    for c in pe["suspicions"][:20]:
+        age = _num(c["max_fix_age_s"], "s")
+        out.append((s, f"{c['observer']} suspected {c['suspect']} at {_num(c['t_start'], 's')}",
+                    f"{'stale' if c['stale'] else 'fresh' if c['stale'] is False else 'unknown'}: "
+                    f"fix age up to {age}, {c['silent_looks']} Looks with a silent neighbour"))
     return out
 
 
