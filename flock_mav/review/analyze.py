@@ -402,6 +402,11 @@ def _perception(record: RunRecord, opts: ReviewOptions, mistakes: list[det.Mista
     out.update({n: p[n] for n in ("look", "rate_hz", "latency_ms", "loss", "range_m", "silence_s")})
     looks = sorted(record.agent_looks, key=lambda lk: (lk.observer, lk.t_s))
     figs = perc.look_figures(looks)
+    for o, f in figs["per_observer"].items():
+        acts = record.agent_activations.get(o)
+        f["activations_logged"] = acts
+        f["looks_unrecorded"] = None if acts is None else acts - f["looks"]
+    figs["overall"]["looks_unrecorded"] = sum(f["looks_unrecorded"] or 0 for f in figs["per_observer"].values())
     out["looks"] = {**figs, "per_observer": {record.label(o): v for o, v in figs["per_observer"].items()}}
     times: dict[int, list[float]] = {}
     silent: dict[int, list[int]] = {}

@@ -158,6 +158,8 @@ class RunRecord:
     """The tlog stamp of record time zero."""
     agent_looks: list[Any] = field(default_factory=list)
     """Telemetry perception: every agent's `look` records (flock_mav.metrics.perception.LookRecord)."""
+    agent_activations: dict[int, int] = field(default_factory=dict)
+    """Telemetry perception: the activations each agent's last status record counts (by vehicle)."""
     swarm_fixes: dict[tuple[int, int], Any] = field(default_factory=dict)
     """(receiver, sender) vehicle -> sorted record times of the sender's fixes the receiver's radio delivered."""
     exact_breakpoints: bool = False

@@ -199,6 +199,7 @@ def perception_rows(m: dict[str, Any]) -> list[Row]:
     o = pe["looks"]["overall"]
     out = [(s, "Looks (that waited for news)", f"{o['looks']} ({o['looks_waited']})"),
            (s, "Looks with a silent neighbour", str(o["looks_with_silent"])),
+           (s, "activations without a look record", str(o.get("looks_unrecorded", "-"))),
            (s, "fix age at a Look, median / p99 / max", _spread(o["fix_age_s"], "s")),
            (s, "wait at a Look, median / p99 / max", _spread(o["wait_s"], "s"))]
     for who, f in pe["looks"]["per_observer"].items():
