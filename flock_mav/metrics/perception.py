@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from flock_mav.metrics.detection import Mistake
+
 
 @dataclass(frozen=True)
 class LookRecord:
@@ -82,15 +84,15 @@ class StaleCheck:
     """max_fix_age_s >= silence_s (None: no fixes known for this pair)."""
 
 
-def stale_checks(mistakes: Iterable[object], look_times: Mapping[int, Sequence[float]],
+def stale_checks(mistakes: Iterable[Mistake], look_times: Mapping[int, Sequence[float]],
                  silent_at: Mapping[int, Sequence[int]], fixes: Mapping[tuple[int, int], np.ndarray],
                  silence_s: float, looks_back: int) -> list[StaleCheck]:
-    """For each false suspicion (observer, suspect, t_start, t_end): the suspect's fix ages at the observer
+    """For each false suspicion: the suspect's fix ages at the observer
     over the `looks_back` Looks that led to it. `fixes[(observer, suspect)]`: sorted times the observer
     heard the suspect; `look_times`/`silent_at`: the observer's Look times and silent counts."""
     out = []
     for m in mistakes:
-        p, q, t0, t1 = m.observer, m.suspect, m.t_start, m.t_end  # type: ignore[attr-defined]
+        p, q, t0, t1 = m.observer, m.suspect, m.t_start, m.t_end
         lt = np.asarray(look_times.get(p, ()), dtype=np.float64)
         i = int(np.searchsorted(lt, t0, side="right")) - 1
         ws = float(lt[max(0, i - looks_back)]) if i >= 0 else t0
