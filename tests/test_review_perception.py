@@ -133,13 +133,10 @@ def test_fix_ages_and_waits_at_looks_are_sane_and_every_activation_is_counted(te
     stops = _stop_records(telemetry_run)
     per = {int(k.split()[1]): v for k, v in pe["looks"]["per_observer"].items()}  # "vehicle N (sysid N+1)"
     assert set(per) == set(stops) and len(per) == 7
-    crashed = {c["robot"] for c in telemetry_review.metrics["crashes"]}
     for v, st in stops.items():
         assert st["activations"] == st["telemetry"]["looks"] > 0, v
         assert per[v]["activations_logged"] == st["activations"], v
-        assert per[v]["looks"] + per[v]["looks_unrecorded"] == st["activations"], v
-        if v not in crashed:  # a crashed vehicle's agent may stop with its last look record unwritten
-            assert per[v]["looks_unrecorded"] == 0, v
+        assert per[v]["looks"] == st["activations"] and per[v]["looks_unrecorded"] == 0, v  # crashed ones too
         assert per[v]["looks_waited"] == st["telemetry"]["looks_waited"], v
         assert per[v]["wait_s"]["max"] == pytest.approx(st["telemetry"]["wait_s_max"], abs=1e-3), v
     o = pe["looks"]["overall"]

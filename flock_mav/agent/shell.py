@@ -95,6 +95,7 @@ class AgentProcess:
                     if self.swarm_conn is not None:  # tells a udpout peer (the simulator's radio) where we are
                         self.swarm_conn.mav.srcSystem = self.core.sysid or DEFAULT_SYSID
                         self.swarm_conn.mav.heartbeat_send(18, 8, 0, 0, 3)
+                    self._write_notes()
                     if self.core.sysid is not None:
                         self._record("status")
                     next_tick = now + TICK_S
@@ -110,13 +111,10 @@ class AgentProcess:
                 self.received[msg.get_type()] = self.received.get(msg.get_type(), 0) + 1
                 for out in self.core.receive(msg, time.monotonic()):
                     self._send(out)
-                while self.core.notes:
-                    note = self.core.notes.pop(0)
-                    if note["event"] == "look_rate" and self.core.stats.look_rate_violations <= RATE_WARNINGS_SHOWN:
-                        print(f"warning: {note['warning']}", file=sys.stderr, flush=True)
-                    self._record(note.pop("event"), **note)
+                self._write_notes()
         finally:
             stops.restore()
+            self._write_notes()  # a Look's note left when the vehicle went quiet (a crash) is not lost
             last = self._record("stop", reason=self.stop_reason, received=self.received)
             if self.log is not None:
                 self.log.close()
@@ -124,6 +122,14 @@ class AgentProcess:
             if self.swarm_conn is not None:
                 self.swarm_conn.close()
         return last
+
+    def _write_notes(self) -> None:
+        """Every note the core left (faults, Looks, rate warnings) as a log record, in order."""
+        while self.core.notes:
+            note = self.core.notes.pop(0)
+            if note["event"] == "look_rate" and self.core.stats.look_rate_violations <= RATE_WARNINGS_SHOWN:
+                print(f"warning: {note['warning']}", file=sys.stderr, flush=True)
+            self._record(note.pop("event"), **note)
 
     def _drain_swarm(self) -> None:
         """Feed every fix waiting on the swarm connection to the core."""
