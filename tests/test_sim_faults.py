@@ -129,12 +129,15 @@ def test_link_faults_and_snapshot_stops_through_the_control_interface():
             assert sim.control("status")["vehicles"][0]["layers"]["ground"] == []
         finally:
             gcs.close()
-        with UdpStubAgent(sim.companion_port(1), 2, lambda own, robots: tuple(own)) as agent:
+        # every vehicle has an agent: the free schedule starts once all are ready
+        with UdpStubAgent(sim.companion_port(0), 1, lambda own, robots: tuple(own)), \
+                UdpStubAgent(sim.companion_port(1), 2, lambda own, robots: tuple(own)) as agent:
             deadline = time.monotonic() + 5
             while agent.answered < 4 and time.monotonic() < deadline:
                 time.sleep(0.05)
             assert agent.answered >= 4
             assert sim.control("snapshots", vehicle=1, enabled=False)["ok"]
+            assert sim.control("snapshots", vehicle=0, enabled=False)["ok"]  # so the global count must stand still
             time.sleep(0.2)
             stopped_at = agent.answered
             time.sleep(1.0)
