@@ -22,15 +22,20 @@ from flock_mav.mission.processes import Supervisor
 from flock_mav.procfs import cpu_s, rss_mb
 
 RATE_HZ = 10.0
-def fly(n: int, seconds: float, lockstep: bool = False) -> dict[str, float]:
-    """Start a simulator and n agents, let them flock `seconds` of wall time, measure, stop all."""
+def fly(n: int, seconds: float, lockstep: bool = False, telemetry: bool = False) -> dict[str, float]:
+    """Start a simulator and n agents, let them flock `seconds` of wall time, measure, stop all.
+
+    `telemetry`: the agents see their neighbours through the swarm radio's GLOBAL_POSITION_INT (10 Hz)
+    and Look at the simulator's FLOCK_LOOK (benchmarks/telemetry_scale.py)."""
     sup = Supervisor()
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
         world = d / "world.toml"
         spacing = 6.0
         world.write_text(f'[vehicles]\ncount = {n}\nlayout = "grid"\nspacing_m = {spacing}\nstart = "hover"\n'
-                         f'[schedule]\nmodel = "free"\nrate_hz = {RATE_HZ}\njitter = 0.1\n')
+                         f'[schedule]\nmodel = "free"\nrate_hz = {RATE_HZ}\njitter = 0.1\n'
+                         + (f'[perception]\nsource = "telemetry"\nlook = "scheduler"\nrate_hz = {RATE_HZ}\n'
+                            if telemetry else ""))
         argv = [sys.executable, "-m", "sim_vehicle", "--world", str(world), "--base-port", "0",
                 "--ready-file", str(d / "ready.json")]
         argv += ["--lockstep"] if lockstep else ["--speedup", "1"]
@@ -45,7 +50,9 @@ def fly(n: int, seconds: float, lockstep: bool = False) -> dict[str, float]:
             params = json.dumps({"d_m": spacing * 2, "eps_r_m": spacing / 2, "model": "async"})
             agents = [sup.start(f"agent{v['index']}", [
                 sys.executable, "-m", "flock_mav.agent", "--connect", f"udpout:127.0.0.1:{v['companion_port']}",
-                "--algorithm", "ft", "--params-json", params, "--altitude", "10", "--sysid", str(v["sysid"])],
+                "--algorithm", "ft", "--params-json", params, "--altitude", "10", "--sysid", str(v["sysid"]),
+                *(["--perception", "telemetry", "--swarm", f"udpout:127.0.0.1:{v['swarm_port']}"] if telemetry
+                  else [])],
                 d / f"agent{v['index']}.log") for v in ready["vehicles"]]
             control = SimControl(int(ready["control_port"]))
             t_start = time.monotonic()
@@ -69,8 +76,9 @@ def fly(n: int, seconds: float, lockstep: bool = False) -> dict[str, float]:
             return {
                 "n": n, "wall_s": wall, "startup_s": startup_s, "realtime_factor": sim_t / wall,
                 "activations_per_s": acts / wall, "asked_per_s": n * RATE_HZ * sim_t / wall,
+                "fixes_per_s": n * (n - 1) * RATE_HZ * sim_t / wall if telemetry else 0.0,
                 "agent_cpu_share": sum(cpu) / len(cpu) / wall, "agent_rss_mb": sum(rss) / len(rss),
-                "sim_cpu_share": (cpu_s(sim.popen.pid) - sim_cpu0) / wall,
+                "sim_cpu_share": (cpu_s(sim.popen.pid) - sim_cpu0) / wall, "resends": s1["resends"] - s0["resends"],
             }
         finally:
             sup.stop_all()

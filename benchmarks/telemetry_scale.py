@@ -13,73 +13,8 @@ asked, fixes delivered per second, and CPU and memory per agent and of the simul
 from __future__ import annotations
 
 import argparse
-import json
-import sys
-import tempfile
-import time
-from pathlib import Path
 
-from flock_mav.mission.control import SimControl
-from flock_mav.mission.processes import Supervisor
-from flock_mav.procfs import cpu_s, rss_mb
-
-RATE_HZ = 10.0
-
-
-def fly(n: int, seconds: float) -> dict[str, float]:
-    """Start a simulator and n telemetry agents, let them flock `seconds` of wall time, measure, stop all."""
-    sup = Supervisor()
-    with tempfile.TemporaryDirectory() as tmp:
-        d = Path(tmp)
-        world = d / "world.toml"
-        spacing = 6.0
-        world.write_text(f'[vehicles]\ncount = {n}\nlayout = "grid"\nspacing_m = {spacing}\nstart = "hover"\n'
-                         f'[schedule]\nmodel = "free"\nrate_hz = {RATE_HZ}\njitter = 0.1\n'
-                         f'[perception]\nsource = "telemetry"\nlook = "scheduler"\nrate_hz = {RATE_HZ}\n')
-        sim = sup.start("sim", [sys.executable, "-m", "sim_vehicle", "--world", str(world), "--base-port", "0",
-                                "--ready-file", str(d / "ready.json"), "--speedup", "1"], d / "sim.log")
-        try:
-            while not (d / "ready.json").exists():
-                if not sim.alive:
-                    raise RuntimeError((d / "sim.log").read_text())
-                time.sleep(0.05)
-            time.sleep(0.1)
-            ready = json.loads((d / "ready.json").read_text())
-            params = json.dumps({"d_m": spacing * 2, "eps_r_m": spacing / 2, "model": "async"})
-            agents = [sup.start(f"agent{v['index']}", [
-                sys.executable, "-m", "flock_mav.agent", "--connect", f"udpout:127.0.0.1:{v['companion_port']}",
-                "--algorithm", "ft", "--params-json", params, "--altitude", "10", "--sysid", str(v["sysid"]),
-                "--perception", "telemetry", "--swarm", f"udpout:127.0.0.1:{v['swarm_port']}",
-                "--log", str(d / f"agent{v['index']}.jsonl")],
-                d / f"agent{v['index']}.log") for v in ready["vehicles"]]
-            control = SimControl(int(ready["control_port"]))
-            t_start = time.monotonic()
-            while time.monotonic() - t_start < 180:  # every agent started and active (imports take a while)
-                if all(v["agent_active"] for v in control.request("status")["vehicles"]):
-                    break
-                time.sleep(0.5)
-            startup_s = time.monotonic() - t_start
-            time.sleep(2.0)
-            s0, w0 = control.request("status"), time.monotonic()
-            cpu0 = {a.popen.pid: cpu_s(a.popen.pid) for a in agents}
-            sim_cpu0 = cpu_s(sim.popen.pid)
-            time.sleep(seconds)
-            s1, w1 = control.request("status"), time.monotonic()
-            wall = w1 - w0
-            cpu = [cpu_s(a.popen.pid) - cpu0[a.popen.pid] for a in agents]
-            rss = [rss_mb(a.popen.pid) for a in agents]
-            sim_t = s1["t_s"] - s0["t_s"]
-            acts = s1["activations"] - s0["activations"]
-            control.close()
-            return {
-                "n": n, "wall_s": wall, "startup_s": startup_s, "realtime_factor": sim_t / wall,
-                "activations_per_s": acts / wall, "asked_per_s": n * RATE_HZ * sim_t / wall,
-                "fixes_per_s": n * (n - 1) * RATE_HZ * sim_t / wall,
-                "agent_cpu_share": sum(cpu) / len(cpu) / wall, "agent_rss_mb": sum(rss) / len(rss),
-                "sim_cpu_share": (cpu_s(sim.popen.pid) - sim_cpu0) / wall, "resends": s1["resends"] - s0["resends"],
-            }
-        finally:
-            sup.stop_all()
+from mission_scale import fly
 
 
 def main() -> None:
@@ -91,7 +26,7 @@ def main() -> None:
     print(f"{'N':>4} {'real-time':>10} {'act/s':>8} {'asked/s':>8} {'fixes/s':>8} {'agent CPU':>10} "
           f"{'agent RSS':>10} {'sim CPU':>8} {'start-up':>9} {'resends':>8}")
     for n in (int(x) for x in args.sizes.split(",")):
-        r = fly(n, args.seconds)
+        r = fly(n, args.seconds, telemetry=True)
         print(f"{n:>4} {r['realtime_factor']:>9.2f}x {r['activations_per_s']:>8.1f} {r['asked_per_s']:>8.1f} "
               f"{r['fixes_per_s']:>8.0f} {100 * r['agent_cpu_share']:>9.1f}% {r['agent_rss_mb']:>8.1f}MB "
               f"{100 * r['sim_cpu_share']:>7.1f}% {r['startup_s']:>8.1f}s {r['resends']:>8}", flush=True)
