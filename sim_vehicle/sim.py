@@ -12,7 +12,6 @@ import itertools
 import math
 import os
 import selectors
-import signal
 import socket
 import sys
 import time
@@ -30,6 +29,7 @@ from flock_mav.protocol.identity import AGENT_COMPID, AUTOPILOT_COMPID
 from flock_mav.protocol.modes import mode_name
 from flock_mav.protocol.ports import companion_port, control_port, ground_port, swarm_port
 from flock_mav.protocol.tlog import TlogWriter
+from flock_mav.signals import StopSignals
 from sim_vehicle.config import SimConfig
 from sim_vehicle.control_interface import ControlServer, Deferred
 from sim_vehicle.core import REPLY, SimCore
@@ -52,7 +52,6 @@ MAX_SIM_TIME_S = 1e9
 MAX_AGENT_FAULT_S = 2**32 / 1000
 """FLOCK_AGENT_FAULT carries its times in uint32 milliseconds."""
 FLOAT32_MAX = float(np.finfo(np.float32).max)
-STOP_SIGNALS = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, name))
 """Each ends the run the same way: the loop stops after its frame, logs are closed, the summary printed."""
 _AGENT_FAULT = codec.spec("FLOCK_AGENT_FAULT")
 _AGENT_FAULT_KINDS = {"memory_corruption": mavlink.FLOCK_AGENT_FAULT_MEMORY_CORRUPTION}
@@ -95,6 +94,7 @@ class Simulation:
         self._seq = itertools.count()
         self.paused = config.start_paused
         self._stop = False
+        self._signals = StopSignals()
         self.counts = {"collisions": 0, "crashes": 0, "activations": 0, "stragglers": 0}
         self._wall0 = time.monotonic()
         self._sim0_us = 0
@@ -180,27 +180,30 @@ class Simulation:
 
     # ---- the loop -----------------------------------------------------------------------------
     def request_stop(self, *_: object) -> None:
-        """Ask the loop to end after the current frame (signal handlers call this: it only sets a flag)."""
+        """Ask the loop to end after the current frame."""
         self._stop = True
+
+    @property
+    def stopping(self) -> bool:
+        """Whether the loop is to end: asked to (`stop`, `request_stop`) or a stop signal came."""
+        return self._stop or self._signals.first is not None
 
     def run(self, on_ready: Callable[[dict[str, Any]], None] | None = None) -> None:
         """Run until stopped (duration, `stop` request, SIGINT, SIGTERM or SIGHUP).
 
-        A signal sets the stop flag and, through the wakeup socket, ends the wait the loop is in.
+        A signal is recorded by the project's one recorder (flock_mav/signals.py: a signal ignored at
+        start, as under nohup, stays ignored) and, through its pipe, ends the wait the loop is in.
         """
-        wake_r, wake_w = socket.socketpair()
-        wake_r.setblocking(False)
-        wake_w.setblocking(False)
-        self.sel.register(wake_r, selectors.EVENT_READ, ("wake", None))
-        old_wakeup = signal.set_wakeup_fd(wake_w.fileno(), warn_on_full_buffer=False)
-        old = {s: signal.signal(s, self.request_stop) for s in STOP_SIGNALS}
+        watching = self._signals.install()  # False off the main thread: then only `stop` ends the loop
+        if watching:
+            self.sel.register(self._signals.fileno(), selectors.EVENT_READ, ("wake", None))
         try:
             if on_ready is not None:
                 on_ready(self.ports_info())
             self._rebase()
             c = self.config
             end_us = None if c.duration_s is None else round(c.duration_s * 1e6)
-            while not self._stop:
+            while not self.stopping:
                 if end_us is not None and self.core.now_us >= end_us:
                     break
                 if self.paused:
@@ -220,12 +223,9 @@ class Simulation:
                 self.poll_io(0.0)
                 self.frame()
         finally:
-            for s, h in old.items():
-                signal.signal(s, h)
-            signal.set_wakeup_fd(old_wakeup)
-            self.sel.unregister(wake_r)
-            wake_r.close()
-            wake_w.close()
+            if watching:
+                self.sel.unregister(self._signals.fileno())
+                self._signals.restore()
 
     def _rebase(self) -> None:
         self._wall0 = time.monotonic()
@@ -249,7 +249,7 @@ class Simulation:
 
     def _wait_for_answers(self) -> None:
         core = self.core
-        while len(core.tracker.awaiting()) and not self._stop:
+        while len(core.tracker.awaiting()) and not self.stopping:
             self.poll_io(LOCKSTEP_POLL_S)
             core.chase_answers(time.monotonic())
 
@@ -284,7 +284,7 @@ class Simulation:
             elif kind == "swarm":
                 self._swarm_in(key.fileobj, where)  # type: ignore[arg-type]
             elif kind == "wake":
-                _drain(key.fileobj)  # type: ignore[arg-type]
+                self._signals.drain()
             elif control is not None:
                 control.on_ready(kind, where if kind == "control" else key.fileobj, events)  # type: ignore[arg-type]
         if control is not None:
@@ -561,16 +561,6 @@ class Simulation:
         for ep in self._swarm:
             ep.close()
         self.sel.close()
-
-
-def _drain(sock: socket.socket) -> None:
-    """Read everything waiting on a non-blocking socket (the signal wakeup bytes)."""
-    while True:
-        try:
-            if not sock.recv(4096):
-                return
-        except (BlockingIOError, InterruptedError):
-            return
 
 
 def _number(value: Any, name: str) -> float:

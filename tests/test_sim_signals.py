@@ -36,3 +36,28 @@ def test_an_absurdly_slow_clock_still_serves_and_stops(speedup):
         assert sim.alive(), sim.stderr()
         assert sim.control("status")["t_s"] < 0.1
         assert sim.stop() == 0, sim.stderr()
+
+
+def test_a_simulator_started_under_nohup_goes_on_after_sighup(tmp_path):
+    """A hang-up ignored when the simulator started (nohup) stays ignored, as in the runner and the sweep."""
+    import subprocess
+    import sys
+
+    ready = tmp_path / "ready.json"
+    sim = subprocess.Popen([sys.executable, "-m", "sim_vehicle", "--count", "1", "--base-port", "0",
+                            "--ready-file", str(ready)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                           preexec_fn=lambda: signal.signal(signal.SIGHUP, signal.SIG_IGN))  # noqa: PLW1509
+    try:
+        deadline = time.monotonic() + 20
+        while not ready.exists():
+            assert sim.poll() is None and time.monotonic() < deadline
+            time.sleep(0.05)
+        sim.send_signal(signal.SIGHUP)
+        time.sleep(1.0)
+        assert sim.poll() is None, "a hang-up ignored at start stopped the simulator"
+        sim.send_signal(signal.SIGTERM)
+        assert sim.wait(10) == 0
+    finally:
+        if sim.poll() is None:
+            sim.kill()
+            sim.wait()
