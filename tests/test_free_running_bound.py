@@ -85,6 +85,8 @@ def test_the_free_running_missions_rates_imply_k_5():
             k_bound(*bad)
     with pytest.raises(ParameterError, match="jitter"):
         free_look_intervals_s(5.0, 0.3, 1.0)
+    with pytest.raises(ParameterError, match="rate_hz"):  # CI's hypothesis case: 5e-324 * 0.5 underflows to 0
+        free_look_intervals_s(5e-324, 0.5, 0.0)
 
 
 @settings(max_examples=40, deadline=None)

@@ -32,7 +32,10 @@ def free_look_intervals_s(rate_hz: float, rate_spread: float, jitter: float) -> 
     for name, share in (("rate_spread", rate_spread), ("jitter", jitter)):
         if not (math.isfinite(share) and 0 <= share < 1):
             raise ParameterError(name, "must be within [0, 1)", share)
-    t_min, t_max = (1.0 - jitter) / (rate_hz * (1.0 + rate_spread)), (1.0 + jitter) / (rate_hz * (1.0 - rate_spread))
+    slowest_hz = rate_hz * (1.0 - rate_spread)  # a denormal rate underflows to 0 here
+    if not slowest_hz > 0:
+        raise ParameterError("rate_hz", "too small: the Look intervals are not finite", rate_hz)
+    t_min, t_max = (1.0 - jitter) / (rate_hz * (1.0 + rate_spread)), (1.0 + jitter) / slowest_hz
     if not (math.isfinite(t_max) and t_min > 0):
         raise ParameterError("rate_hz", "too small or too large: the Look intervals are not finite", rate_hz)
     return t_min, t_max
