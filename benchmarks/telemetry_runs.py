@@ -33,6 +33,8 @@ def run_figures(out: Path) -> dict[str, object]:
         "run": out.name, "ok": s["ok"], "false_suspicions": fig.get("false_suspicions"),
         "detection": det, "reform": form.get("reform_after_crash") if isinstance(form, dict) else form,
         "collisions": fig.get("collisions"), "min_separation_m": fig.get("min_separation_m"),
+        "assumed_k": fig.get("assumed_k"), "realized_k_review": fig.get("realized_k_review"),
+        "look_rate_violations": fig.get("look_rate_violations"),
         "looks": len(looks), "wait_s_median": _q(waited, 50), "wait_s_p99": _q(waited, 99),
         "wait_s_max": _q(waited, 100), "fix_age_s_median": _q(ages, 50), "fix_age_s_p99": _q(ages, 99),
         "fix_age_s_max": _q(ages, 100), "fix_lag_ms_median": _q(lags, 50), "fix_lag_ms_p99": _q(lags, 99),

@@ -269,3 +269,42 @@ def test_fixes_before_the_vehicle_tells_its_time_are_not_taken_so_no_sender_read
     _feed(core, _vehicle(15050)[2:])
     assert core.table.not_started(10.0, 1.0, core.clock_s) == [5]  # its agent's HEARTBEAT not heard yet
     assert core._next_look_ms is None
+
+
+def _own_clock_flight(look_wait_s, silent_from_ms=None, duration_ms=12000):
+    """An own-clock agent at 5 Hz (10 % jitter, 100 ms latency) beside neighbour 5, fixes at 20 Hz, 5 going
+    silent at silent_from_ms; its monitor checks the Look intervals the mission derives k from."""
+    from flock_mav.schedule.rate_bound import free_look_intervals_s, look_wait_bounds_s, own_clock_look_intervals_s
+
+    shortest, longest = look_wait_bounds_s(0.1, 1.0)
+    bounds = own_clock_look_intervals_s(*free_look_intervals_s(5.0, 0.0, 0.1), shortest,
+                                        longest if look_wait_s is None else look_wait_s)
+    core, rec = _core(look="own-clock", look_rate_hz=5.0, look_jitter=0.1, latency_s=0.1, silence_s=1.0,
+                      look_interval_s=bounds, look_tolerance_s=0.001)
+    for t in range(1000, 1000 + duration_ms, 50):
+        _feed(core, _vehicle(t)[2:] if t > 1000 else _vehicle(t))
+        if silent_from_ms is None or t < silent_from_ms:
+            core.receive_swarm(_frame(mavlink.MAVLink_heartbeat_message(18, 8, 0, 0, 4, 3), sysid=5, compid=191))
+            core.receive_swarm(_fix(5, t, 10.0, 0.0))
+        core.receive_swarm(_frame(mavlink.MAVLink_heartbeat_message(18, 8, 0, 0, 4, 3), sysid=6, compid=191))
+        core.receive_swarm(_fix(6, t, 0.0, 10.0))
+    return core
+
+
+def test_own_clock_look_intervals_stay_within_the_bound_k_is_derived_from_even_across_a_silence_wait():
+    """T_min = t_min + latency + step, T_max = t_max + step + the longest wait (latency + 2 step +
+    silence_s): the core's own timing never leaves them, a neighbour falling silent included."""
+    core = _own_clock_flight(None, silent_from_ms=6000)
+    assert core.stats.activations > 15 and core.tstats.wait_s_max >= 0.8  # one Look waited for 5 to fall silent
+    assert core.stats.look_rate_violations == 0, core.rate_monitor.counters()
+    assert core.rate_monitor.shortest_s >= core.rate_monitor.t_min_s - 0.001
+
+
+def test_a_stated_look_wait_below_a_silence_wait_is_left_there_and_warned():
+    """With look_wait_s = 0.3 (a smaller k), the Look that waits for a neighbour to fall silent leaves
+    T_max: one LONG violation, noted with the monitor's counters; without the silence, none."""
+    assert _own_clock_flight(0.3).stats.look_rate_violations == 0
+    core = _own_clock_flight(0.3, silent_from_ms=6000)
+    assert core.stats.look_rate_violations == 1
+    note = next(n for n in core.notes if n["event"] == "look_rate")
+    assert "above T_max" in note["warning"] and note["too_long"] == 1

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from flock_mav.mission.runner import MissionRunner
-from flock_mav.mission.spec import MissionError, load_mission
+from flock_mav.mission.spec import MissionError, agent_look_intervals_s, load_mission
 from flock_mav.mission.world import obstacles_latlon, world_document, write_toml
 from sim_vehicle.config import load_world
 
@@ -36,6 +36,10 @@ def _variant(tmp_path, old, new, name="ft-telemetry.toml"):
     ('look = "own-clock"', 'look = "own-clock"\ncolour = "red"', "perception.colour"),
     ("[perception]", "[sensing]\nnoise_m = 0.02\n\n[perception]", "sensing"),
     ("speedup = 10.0", "lockstep = true", "schedule.lockstep"),
+    ("look_wait_s = 0.7", "look_wait_s = 0.1", "perception.look_wait_s"),  # below latency + a clock step
+    ("look_wait_s = 0.7", "look_wait_s = 1.5", "perception.look_wait_s"),  # above the longest a Look waits
+    ('look = "own-clock"', 'look = "scheduler"', "perception.look_wait_s"),  # the scheduler's Looks wait for nothing
+    ('kind = "free"', 'kind = "free"\nk = 2', "schedule.k"),  # below the k the Look intervals imply
 ])
 def test_perception_rules_name_the_missions_field(tmp_path, old, new, field):
     with pytest.raises(MissionError) as exc:
@@ -118,3 +122,34 @@ def test_free_running_agents_are_told_the_look_intervals_their_k_came_from(tmp_p
     for bad in ("0.2,0.1,0", "0.1,0.2", "0.1,0.2,0.5", "a,b,c"):
         with pytest.raises(ParameterError, match="--look-interval"):
             _look_interval(bad)
+
+
+def test_own_clock_k_counts_each_looks_wait_for_news(tmp_path):
+    """ft-telemetry: timer [0.18, 0.22] s, a Look waits [0.15, 0.7] s (look_wait_s): Looks 0.33 s to
+    0.97 s apart, k = 3; without look_wait_s the longest wait (latency + 2 steps + silence_s) gives 5."""
+    m = load_mission(MISSIONS / "ft-telemetry.toml")
+    assert agent_look_intervals_s(m.schedule, m.perception) == pytest.approx((0.33, 0.97))
+    assert m.schedule.k == 3 == m.params.k
+    text = (MISSIONS / "ft-telemetry.toml").read_text().replace("look_wait_s = 0.7\n", "")
+    (tmp_path / "hard.toml").write_text(text.replace("leader_step_m = 0.1\n", "leader_step_m = 0.05\n"))
+    hard = load_mission(tmp_path / "hard.toml")  # k = 5 needs a shorter leader step (eps_r / (k+1)(k+2))
+    assert agent_look_intervals_s(hard.schedule, hard.perception) == pytest.approx((0.33, 1.47))
+    assert hard.schedule.k == 5
+    free = load_mission(MISSIONS / "free-running.toml")  # sensor perception: the timer's intervals alone
+    assert agent_look_intervals_s(free.schedule, free.perception) == free.schedule.look_intervals_s()
+
+
+def test_a_k_below_the_own_clock_bound_names_the_waits(tmp_path):
+    text = (MISSIONS / "ft-telemetry.toml").read_text().replace("look_wait_s = 0.7\n", "")
+    (tmp_path / "m.toml").write_text(text.replace('kind = "free"\n', 'kind = "free"\nk = 4\n').replace(
+        "leader_step_m = 0.1\n", "leader_step_m = 0.05\n"))
+    with pytest.raises(MissionError, match=r"is 4, below the k = 5 .*wait for news \(0.15 to 1.2 s"):
+        load_mission(tmp_path / "m.toml")
+
+
+def test_own_clock_agents_are_told_the_look_intervals_their_k_rests_on(tmp_path):
+    m = load_mission(MISSIONS / "ft-telemetry.toml")
+    argv = MissionRunner(m, tmp_path)._perception_args(3, {"swarm_port": 40123})
+    (arg,) = [a for a in argv if a.startswith("--look-interval=")]
+    t_min, t_max, tol = (float(x) for x in arg.split("=", 1)[1].split(","))
+    assert (t_min, t_max) == pytest.approx(agent_look_intervals_s(m.schedule, m.perception)) and tol == 0.001

@@ -33,6 +33,14 @@ def test_shipped_mission_meets_its_criteria(mission, tmp_path):
         # k derived from the rates (docs/thesis-notes.md): the realized k stays within it, no false suspicion
         assert summary["figures"]["realized_k_simulator"] <= summary["figures"]["assumed_k"]
         assert summary["figures"]["false_suspicions"] == 0
+    if mission.stem == "ft-telemetry":
+        # own-clock Looks: k from the Look intervals with their stated waits; the agents count the
+        # intervals outside them (Looks waiting for a crashed vehicle to fall silent, a rare lossy run):
+        # measured 0.5-0.8 % of the Looks (docs/thesis-notes.md, own-clock Looks)
+        fig = summary["figures"]
+        assert fig["activations"] > 1000 and fig["realized_k_simulator"] is None
+        assert fig["realized_k_review"] <= fig["assumed_k"] == 2 and fig["false_suspicions"] == 0
+        assert isinstance(fig["look_rate_violations"], int) and fig["look_rate_violations"] < 0.02 * fig["activations"]
 
 
 def diagnosis(out: Path) -> str:

@@ -112,7 +112,8 @@ def test_ft_telemetry_with_the_schedulers_look_keeps_the_k_bound_and_detects_wit
     k-bounded async schedule sending FLOCK_LOOK (100 s, the follower's crash only)."""
     text = (MISSIONS / "ft-telemetry.toml").read_text()
     leader_crash = '[[faults]]\nkind = "crash"\nvehicle = "leader"\nat_s = 90\n'
-    changes = {'kind = "free"\n': 'kind = "async"\n', 'look = "own-clock"\n': 'look = "scheduler"\n',
+    changes = {'kind = "free"\n': 'kind = "async"\nk = 2\n', 'look = "own-clock"\n': 'look = "scheduler"\n',
+               "look_wait_s = 0.7\n": "",
                "jitter = 0.1\n": "", "duration_s = 210\n": "duration_s = 100\n", leader_crash: ""}
     for old, new in changes.items():
         assert old in text

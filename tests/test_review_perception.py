@@ -72,10 +72,12 @@ def test_agent_log_look_records_are_timed_on_the_simulators_clock(tmp_path):
     log.write_text(json.dumps({"event": "start", "sysid": 3, "sim_time_ms": 0}) + "\n"
                    + json.dumps({"event": "look", "sim_time_ms": 2500, "look_id": 1, "waited_s": 0.3,
                                  "neighbours": 4, "silent": 1, "age_s_max": 0.12, "lag_ms_max": 210.0}) + "\n"
-                   + json.dumps({"event": "stop", "sysid": 3, "sim_time_ms": 2600, "activations": 2}) + "\n"
+                   + json.dumps({"event": "stop", "sysid": 3, "sim_time_ms": 2600, "activations": 2,
+                                 "look_rate_violations": 1}) + "\n"
                    + '{"event": "look", "sim_ti')  # cut by a kill
-    looks, remarks, activations = read_looks(log, sim_epoch_s=-0.5)
-    assert looks == [LookRecord(2, 2.0, 1, 0.3, 0.12, 1, 4)] and activations == 2
+    looks, remarks, counters = read_looks(log, sim_epoch_s=-0.5)
+    assert looks == [LookRecord(2, 2.0, 1, 0.3, 0.12, 1, 4)]
+    assert counters == {"activations": 2, "look_rate_violations": 1}
     assert remarks and "not JSON" in remarks[0]
 
 

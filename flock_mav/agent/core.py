@@ -29,7 +29,7 @@ from flock_mav.protocol.geodesy import GeoPoint, TangentPlane
 from flock_mav.protocol.identity import AGENT_COMPID, AUTOPILOT_COMPID
 from flock_mav.protocol.modes import CopterMode
 from flock_mav.protocol.snapshot import Assembler, WireSnapshot
-from flock_mav.schedule.rate_bound import LookRateMonitor
+from flock_mav.schedule.rate_bound import AGENT_CLOCK_HZ, LookRateMonitor
 
 MAV_MODE_FLAG_SAFETY_ARMED = 128
 MAV_FRAME_LOCAL_NED = 1
@@ -51,7 +51,7 @@ PERCEPTIONS = ("sensor", "telemetry")
 LOOK_TRIGGERS = ("scheduler", "own-clock")
 MAV_CMD_SET_MESSAGE_INTERVAL = 511
 MAV_CMD_REQUEST_MESSAGE = 512
-OWN_POSITION_HZ = 20.0
+OWN_POSITION_HZ = AGENT_CLOCK_HZ
 """With telemetry perception the agent asks its vehicle for LOCAL_POSITION_NED at this rate: its own
 position at a Look, and its clock (the vehicle's time_boot_ms), are then at most 50 ms old."""
 START_WAIT_S = 30.0

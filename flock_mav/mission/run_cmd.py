@@ -151,11 +151,16 @@ def figures(m: Mission, state: RunState, reviewed: Any | None) -> dict[str, Any]
     det = met.get("detection") or {}
     sched = met.get("schedule") or {}
     sep = ((met.get("safety") or {}).get("min_separation") or {}).get("distance_m")
+    own_clock = m.perception.own_clock  # the agents Look on their own: the simulator counts no activation
+    record = getattr(reviewed, "record", None)
+    agents = record.agent_activations if own_clock and record is not None else {}
+    violations = record.agent_look_rate_violations if own_clock and record is not None else {}
     return {
         "assumed_k": m.schedule.k,
-        "realized_k_simulator": last.get("realized_k"),
+        "realized_k_simulator": None if own_clock else last.get("realized_k"),
         "realized_k_review": sched.get("realized_k"),
-        "activations": last.get("activations"),
+        "activations": (sum(agents.values()) if agents else None) if own_clock else last.get("activations"),
+        "look_rate_violations": sum(violations.values()) if violations else (0 if agents else None),
         "collisions": last.get("collisions"),
         "stragglers": last.get("stragglers"),
         "snapshots_resent": last.get("resends"),

@@ -29,8 +29,9 @@ from flock_mav.mission import live as live_figures
 from flock_mav.mission.control import AsyncSimControl, ControlError
 from flock_mav.mission.gcs import GroundStation
 from flock_mav.mission.processes import Child, Supervisor
-from flock_mav.mission.spec import Fault, Mission, load_mission, with_overrides
+from flock_mav.mission.spec import Fault, Mission, agent_look_intervals_s, load_mission, with_overrides
 from flock_mav.mission.world import obstacles_latlon, path_latlon, world_document, write_toml
+from flock_mav.schedule.rate_bound import CLOCK_TOLERANCE_S
 from flock_mav.signals import StopSignals
 from sim_vehicle.config import SimConfig
 
@@ -268,8 +269,10 @@ class MissionRunner:
             argv.append("--obstacles-json=" + json.dumps(obstacles_latlon(self.m)))
         if p.look == "own-clock":
             u = np.random.default_rng(s.seed).uniform(-1.0, 1.0, size=self.m.vehicles.count)
+            t_min, t_max = agent_look_intervals_s(s, p)  # the k of the mission's detector rests on these
             argv += ["--look-rate", repr(s.rate_hz * (1.0 + s.rate_spread * float(u[i]))),
-                     "--look-jitter", repr(s.jitter), "--seed", str(s.seed * 1000 + i)]
+                     "--look-jitter", repr(s.jitter), "--seed", str(s.seed * 1000 + i),
+                     f"--look-interval={t_min!r},{t_max!r},{CLOCK_TOLERANCE_S!r}"]
         return argv
 
     async def _ask(self, op: str, **fields: Any) -> dict[str, Any]:

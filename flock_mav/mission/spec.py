@@ -29,7 +29,13 @@ from flock_mav.obstacles import ConvexPolygon, Disc, Obstacle
 from flock_mav.protocol.frames import thesis_to_ned
 from flock_mav.protocol.geodesy import GeoPoint
 from flock_mav.protocol.identity import UNIQUE_SYSIDS
-from flock_mav.schedule.rate_bound import free_k_bound, free_look_intervals_s
+from flock_mav.schedule.rate_bound import (
+    free_k_bound,
+    free_look_intervals_s,
+    k_bound,
+    look_wait_bounds_s,
+    own_clock_look_intervals_s,
+)
 from sim_vehicle.config import (
     LOOK_TRIGGERS,
     PERCEPTION_SOURCES,
@@ -156,11 +162,58 @@ class Perception:
     range_m: float | None = None
     silence_s: float = 1.0
     dialect: bool = True
+    look_wait_s: float | None = None
+    """own-clock: the longest a Look is taken to wait for news in the k-bound (None: the longest it can,
+    rate_bound.look_wait_bounds_s; a smaller stated bound gives a smaller k, and the agents warn at
+    every Look interval it leaves)."""
 
     @property
     def telemetry(self) -> bool:
         """Whether agents see through the swarm radio."""
         return self.source == "telemetry"
+
+    @property
+    def own_clock(self) -> bool:
+        """Whether telemetry agents Look on their own clocks (free-running)."""
+        return self.telemetry and self.look == "own-clock"
+
+
+def look_waits_s(p: Perception) -> tuple[float, float]:
+    """own-clock telemetry: the shortest wait of a Look for news, and the longest the k-bound takes
+    (look_wait_s, or the longest a Look can wait)."""
+    shortest, longest = look_wait_bounds_s(p.latency_ms / 1000.0, p.silence_s)
+    return shortest, longest if p.look_wait_s is None else p.look_wait_s
+
+
+def agent_look_intervals_s(s: Schedule, p: Perception) -> tuple[float, float]:
+    """[T_min, T_max] between two Looks of one free-running robot: the free schedule's intervals, and
+    with own-clock telemetry Looks also each Look's wait for news (rate_bound.own_clock_look_intervals_s)."""
+    t_min, t_max = s.look_intervals_s()
+    if p.own_clock:
+        return own_clock_look_intervals_s(t_min, t_max, *look_waits_s(p))
+    return t_min, t_max
+
+
+def _check_look_wait(p: Perception) -> None:
+    """look_wait_s: own-clock telemetry only, within [the shortest wait, the longest a Look can wait]."""
+    if p.look_wait_s is None:
+        if p.own_clock:
+            look_wait_bounds_s(p.latency_ms / 1000.0, p.silence_s)
+        return
+    if not p.own_clock:
+        raise ParameterError("perception.look_wait_s", 'applies to source = "telemetry" with look = "own-clock"',
+                             p.look_wait_s)
+    shortest, longest = look_wait_bounds_s(p.latency_ms / 1000.0, p.silence_s)
+    if not (math.isfinite(p.look_wait_s) and shortest <= p.look_wait_s <= longest):
+        raise ParameterError("perception.look_wait_s", f"must be within [{shortest:g}, {longest:g}] s: a Look "
+                             f"waits at least latency + one clock step, at most until a neighbour is silent",
+                             p.look_wait_s)
+
+
+def agent_k(s: Schedule, p: Perception) -> int:
+    """The k that free-running robots realize at most: ceil(T_max / T_min) of their Look intervals
+    (Definition 8; docs/thesis-notes.md, free-running agents and own-clock Looks)."""
+    return k_bound(*agent_look_intervals_s(s, p))
 
 
 @dataclass(frozen=True)
@@ -270,13 +323,7 @@ def parse_mission(raw: dict[str, Any], file: str = "<mission>") -> Mission:
         lockstep=s.get("lockstep", bool, False), seed=s.integer("seed", 0), arrive_share=s.number("arrive_share", 0.0),
         allow_unsound_k=s.get("allow_unsound_k", bool, False),
     )
-    if schedule.kind == "free" and "k" not in s.table:
-        with _as_mission_error(file):
-            check_rate("schedule.rate_hz", schedule.rate_hz)
-            for share in ("rate_spread", "jitter"):
-                check_share(f"schedule.{share}", getattr(schedule, share))
-        with _as_mission_error(file, "schedule."):
-            schedule = dataclasses.replace(schedule, k=schedule.free_k())
+    derive_k = schedule.kind == "free" and "k" not in s.table
     s.done()
 
     se = top.table_of("sensing")
@@ -288,9 +335,16 @@ def parse_mission(raw: dict[str, Any], file: str = "<mission>") -> Mission:
         source=pe.choice("source", PERCEPTION_SOURCES, "sensor"), look=pe.choice("look", LOOK_TRIGGERS, "scheduler"),
         rate_hz=pe.number("rate_hz", 10.0), latency_ms=pe.number("latency_ms", 0.0), loss=pe.number("loss", 0.0),
         range_m=pe.number("range_m", None), silence_s=pe.number("silence_s", 1.0),
-        dialect=pe.get("dialect", bool, True),
+        dialect=pe.get("dialect", bool, True), look_wait_s=pe.number("look_wait_s", None),
     )
     pe.done()
+    if derive_k:
+        with _as_mission_error(file):
+            check_rate("schedule.rate_hz", schedule.rate_hz)
+            for share in ("rate_spread", "jitter"):
+                check_share(f"schedule.{share}", getattr(schedule, share))
+        with contextlib.suppress(ParameterError):  # validate_mission names a bad [perception] field
+            schedule = dataclasses.replace(schedule, k=agent_k(schedule, perception))
 
     lp = top.table_of("leader")
     leader = LeaderPath(
@@ -340,7 +394,7 @@ def _params(m: Mission, alg: Any, p: dict[str, Any]) -> Any:
             name = f"algorithm.params.{name}"
         derived = f" (with k = {m.schedule.k} from schedule.k)" if "k" not in p and "k" in exc.rule else ""
         raise MissionError(file, name, exc.rule + derived) from None
-    _check_free_k(file, m.schedule, "algorithm.params.k", getattr(params, "k", None))
+    _check_free_k(m, "algorithm.params.k", getattr(params, "k", None))
     if m.schedule.kind == "free" and getattr(params, "model", "async") != "async":
         raise MissionError(file, "algorithm.params.model", f"free-running agents are asynchronous: must be 'async' "
                            f"(the detector's 2k rule), got {params.model!r}")
@@ -401,7 +455,9 @@ def validate_mission(m: Mission) -> None:
         check_perception("perception", p.source, p.look, p.rate_hz, p.latency_ms, p.loss,
                          math.inf if p.range_m is None else p.range_m)
     _check_perception(m)
-    _check_free_k(file, s, "schedule.k", s.k)
+    with _as_mission_error(file):
+        _check_look_wait(m.perception)
+    _check_free_k(m, "schedule.k", s.k)
     with _as_mission_error(file, "vehicles."):
         starts = m.vehicles.positions()  # a random layout that cannot be placed: ParameterError("layout")
     start_field = (lambda i: f"vehicles.start[{i}]") if m.vehicles.start else (lambda i: "vehicles.spacing_m")
@@ -437,17 +493,20 @@ def _check_perception(m: Mission) -> None:
                            "perception.range_m (fixes carry no sensor noise)")
 
 
-def _check_free_k(file: str, s: Schedule, name: str, k: int | None) -> None:
+def _check_free_k(m: Mission, name: str, k: int | None) -> None:
     """With free-running agents, k (and so Algorithm 1's threshold) may not be below what the rates imply."""
+    s, p, file = m.schedule, m.perception, m.source
     if s.kind != "free" or s.allow_unsound_k or k is None:
         return
     with _as_mission_error(file, "schedule."):
-        bound = s.free_k()
+        bound = agent_k(s, p)
+        t_min, t_max = agent_look_intervals_s(s, p)
     if k >= bound:
         return
-    t_min, t_max = s.look_intervals_s()
+    wait = (f", each interval with a telemetry Look's wait for news ({look_waits_s(p)[0]:g} to "
+            f"{look_waits_s(p)[1]:g} s: perception.latency_ms, silence_s, look_wait_s)" if p.own_clock else "")
     raise MissionError(file, name, f"is {k}, below the k = {bound} that free-running agents at rate_hz = "
-                       f"{s.rate_hz:g}, rate_spread = {s.rate_spread:g}, jitter = {s.jitter:g} can realize: "
+                       f"{s.rate_hz:g}, rate_spread = {s.rate_spread:g}, jitter = {s.jitter:g}{wait} can realize: "
                        f"ceil(T_max / T_min) = ceil({t_max:.4f} / {t_min:.4f}) (Definition 8; with a smaller k "
                        f"Algorithm 1 suspects correct robots). Leave k out to use the bound, or set "
                        f"schedule.allow_unsound_k = true to measure what happens")

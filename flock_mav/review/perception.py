@@ -20,12 +20,12 @@ SWARM_TLOG = re.compile(r"swarm-vehicle(\d+)\.tlog$")
 """The swarm radio's log of what receiver vehicle NNN was delivered."""
 
 
-def read_looks(path: Path, sim_epoch_s: float) -> tuple[list[LookRecord], list[str], int | None]:
+def read_looks(path: Path, sim_epoch_s: float) -> tuple[list[LookRecord], list[str], dict[str, int]]:
     """One agent log's `look` records, timed in record seconds (the observer is the log's sysid - 1), and the
-    activations its last status record counts."""
+    counters its last status record gives (activations, look_rate_violations)."""
     looks: list[dict] = []
     sysid = None
-    activations = None
+    counters: dict[str, int] = {}
     bad = 0
     with open(path, encoding="utf-8", errors="replace") as fh:
         for line in fh:
@@ -40,15 +40,16 @@ def read_looks(path: Path, sim_epoch_s: float) -> tuple[list[LookRecord], list[s
                 sysid = rec["sysid"]
             if rec.get("event") == "look":
                 looks.append(rec)
-            elif isinstance(rec.get("activations"), int):
-                activations = rec["activations"]
+            else:
+                counters.update({k: rec[k] for k in ("activations", "look_rate_violations")
+                                 if isinstance(rec.get(k), int)})
     remarks = [f"{path.name}: {bad} lines that are not JSON skipped"] if bad else []
     if sysid is None:
-        return [], remarks + ([f"{path.name}: look records but no sysid, not used"] if looks else []), None
+        return [], remarks + ([f"{path.name}: look records but no sysid, not used"] if looks else []), {}
     out = [LookRecord(sysid - 1, sim_epoch_s + int(r["sim_time_ms"]) / 1000, int(r["look_id"]),
                       float(r.get("waited_s") or 0.0), None if r.get("age_s_max") is None else float(r["age_s_max"]),
                       int(r.get("silent") or 0), int(r.get("neighbours") or 0)) for r in looks]
-    return out, remarks, activations
+    return out, remarks, counters
 
 
 def swarm_fixes(scans: list[TlogScan], t0_us: int) -> dict[tuple[int, int], np.ndarray]:
@@ -74,8 +75,10 @@ def add_telemetry(record: RunRecord, folder: Path, scans: list[TlogScan]) -> Non
         record.remarks.append("no simulator clock in the tlogs: the agents' look records not timed, not used")
         return
     for p in sorted(folder.rglob("agent*.jsonl")):
-        looks, remarks, activations = read_looks(p, record.sim_epoch_s)
-        if looks and activations is not None:
-            record.agent_activations[looks[0].observer] = activations
+        looks, remarks, counters = read_looks(p, record.sim_epoch_s)
+        if looks and "activations" in counters:
+            record.agent_activations[looks[0].observer] = counters["activations"]
+        if looks and "look_rate_violations" in counters:
+            record.agent_look_rate_violations[looks[0].observer] = counters["look_rate_violations"]
         record.agent_looks.extend(looks)
         record.remarks.extend(remarks)

@@ -159,6 +159,8 @@ class RunRecord:
     agent_looks: list[Any] = field(default_factory=list)
     """Telemetry perception: every agent's `look` records (flock_mav.metrics.perception.LookRecord)."""
     agent_activations: dict[int, int] = field(default_factory=dict)
+    agent_look_rate_violations: dict[int, int] = field(default_factory=dict)
+    """Per observer: the Look intervals its agent found outside the bounds its k rests on (own-clock)."""
     """Telemetry perception: the activations each agent's last status record counts (by vehicle)."""
     swarm_fixes: dict[tuple[int, int], Any] = field(default_factory=dict)
     """(receiver, sender) vehicle -> sorted record times of the sender's fixes the receiver's radio delivered."""

@@ -41,6 +41,43 @@ def free_look_intervals_s(rate_hz: float, rate_spread: float, jitter: float) -> 
     return t_min, t_max
 
 
+AGENT_CLOCK_HZ = 20.0
+"""How often a telemetry agent learns its vehicle's time (it asks LOCAL_POSITION_NED at this rate): its
+clock, and so its own-clock timer and its Look's wait, advance in steps of 1 / AGENT_CLOCK_HZ."""
+
+
+def look_wait_bounds_s(latency_s: float, silence_s: float,
+                       clock_step_s: float = 1.0 / AGENT_CLOCK_HZ) -> tuple[float, float]:
+    """The shortest and longest wait of a telemetry Look for news (flock_mav/agent/neighbours.py).
+
+    A Look ends once every neighbour has a fix received latency + one clock step after it began, or is
+    silent (unheard for silence_s): at least latency + step (with one neighbour not silent), at most
+    latency + step + silence_s + step (a neighbour last heard just before then falls silent; the clock
+    moves in steps).
+    """
+    for name, v in (("latency_s", latency_s), ("clock_step_s", clock_step_s)):
+        if not (math.isfinite(v) and v >= 0):
+            raise ParameterError(name, "must be finite and >= 0", v)
+    if not (math.isfinite(silence_s) and silence_s > 0):
+        raise ParameterError("silence_s", "must be finite and > 0", silence_s)
+    return latency_s + clock_step_s, latency_s + 2 * clock_step_s + silence_s
+
+
+def own_clock_look_intervals_s(t_min_s: float, t_max_s: float, wait_min_s: float, wait_max_s: float,
+                               clock_step_s: float = 1.0 / AGENT_CLOCK_HZ) -> tuple[float, float]:
+    """[T_min, T_max] between the starts of two Looks of an own-clock telemetry agent whose timer waits
+    [t_min_s, t_max_s] from the end of one Look to the start of the next, each Look waiting for news
+    [wait_min_s, wait_max_s]: the timer fires on the first clock step at or after its time, so
+    T_min = t_min + wait_min and T_max = t_max + step + wait_max (docs/thesis-notes.md, own-clock Looks).
+    """
+    k_bound(t_min_s, t_max_s)
+    if not (math.isfinite(wait_min_s) and math.isfinite(wait_max_s) and 0 <= wait_min_s <= wait_max_s):
+        raise ParameterError("look wait", "needs finite 0 <= shortest <= longest", (wait_min_s, wait_max_s))
+    if not (math.isfinite(clock_step_s) and clock_step_s >= 0):
+        raise ParameterError("clock_step_s", "must be finite and >= 0", clock_step_s)
+    return t_min_s + wait_min_s, t_max_s + clock_step_s + wait_max_s
+
+
 def k_bound(t_min_s: float, t_max_s: float) -> int:
     """Definition 8's k implied by Look intervals in [t_min_s, t_max_s]: ceil(T_max / T_min).
 
