@@ -39,7 +39,7 @@ leader_step_m = 0.1
 [schedule]
 kind = "free"
 k = 2
-rate_hz = 4.0
+rate_hz = 2.0
 jitter = 0.1
 speedup = 8.0
 seed = 3
@@ -50,6 +50,7 @@ look = "own-clock"
 rate_hz = 10.0
 latency_ms = 50.0
 loss = 0.05
+look_wait_s = 0.45
 dialect = false
 
 [[faults]]
@@ -113,7 +114,7 @@ def test_ft_telemetry_with_the_schedulers_look_keeps_the_k_bound_and_detects_wit
     text = (MISSIONS / "ft-telemetry.toml").read_text()
     leader_crash = '[[faults]]\nkind = "crash"\nvehicle = "leader"\nat_s = 90\n'
     changes = {'kind = "free"\n': 'kind = "async"\nk = 2\n', 'look = "own-clock"\n': 'look = "scheduler"\n',
-               "look_wait_s = 0.7\n": "",
+               "look_wait_s = 0.55\n": "", "rate_hz = 2.0\n": "rate_hz = 5.0\n",
                "jitter = 0.1\n": "", "duration_s = 210\n": "duration_s = 100\n", leader_crash: ""}
     for old, new in changes.items():
         assert old in text
