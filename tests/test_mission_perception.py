@@ -36,10 +36,10 @@ def _variant(tmp_path, old, new, name="ft-telemetry.toml"):
     ('look = "own-clock"', 'look = "own-clock"\ncolour = "red"', "perception.colour"),
     ("[perception]", "[sensing]\nnoise_m = 0.02\n\n[perception]", "sensing"),
     ("speedup = 10.0", "lockstep = true", "schedule.lockstep"),
-    ("look_wait_s = 0.7", "look_wait_s = 0.1", "perception.look_wait_s"),  # below latency + a clock step
-    ("look_wait_s = 0.7", "look_wait_s = 1.5", "perception.look_wait_s"),  # above the longest a Look waits
+    ("look_wait_s = 0.55", "look_wait_s = 0.1", "perception.look_wait_s"),  # below latency + a clock step
+    ("look_wait_s = 0.55", "look_wait_s = 1.5", "perception.look_wait_s"),  # above the longest a Look waits
     ('look = "own-clock"', 'look = "scheduler"', "perception.look_wait_s"),  # the scheduler's Looks wait for nothing
-    ('kind = "free"', 'kind = "free"\nk = 2', "schedule.k"),  # below the k the Look intervals imply
+    ('kind = "free"', 'kind = "free"\nk = 1', "schedule.k"),  # below the k the Look intervals imply
 ])
 def test_perception_rules_name_the_missions_field(tmp_path, old, new, field):
     with pytest.raises(MissionError) as exc:
@@ -72,7 +72,7 @@ def test_each_agent_gets_its_swarm_port_look_trigger_latency_and_silence(tmp_pat
     argv = MissionRunner(m, tmp_path)._perception_args(3, {"swarm_port": 40123})
     assert argv[:4] == ["--perception", "telemetry", "--swarm", "udpout:127.0.0.1:40123"]
     assert argv[argv.index("--look") + 1] == "own-clock" and argv[argv.index("--latency-ms") + 1] == "100.0"
-    assert argv[argv.index("--look-rate") + 1] == "5.0" and argv[argv.index("--look-jitter") + 1] == "0.1"
+    assert argv[argv.index("--look-rate") + 1] == "2.0" and argv[argv.index("--look-jitter") + 1] == "0.1"
     assert "--forget-silent" not in argv  # F_T keeps a silent vehicle where it was last heard
     assert MissionRunner(load_mission(MISSIONS / "ft-async-crash.toml"), tmp_path)._perception_args(0, {}) == []
 
@@ -83,7 +83,7 @@ def test_own_clock_agents_get_the_free_schedules_own_rates(tmp_path):
     runner = MissionRunner(m, tmp_path)
     rates = [float((a := runner._perception_args(i, {"swarm_port": 1}))[a.index("--look-rate") + 1])
              for i in range(7)]
-    assert all(5.0 * 0.7 <= r <= 5.0 * 1.3 for r in rates) and len(set(rates)) == 7
+    assert all(2.0 * 0.7 <= r <= 2.0 * 1.3 for r in rates) and len(set(rates)) == 7
     assert rates == [float((a := runner._perception_args(i, {"swarm_port": 1}))[a.index("--look-rate") + 1])
                      for i in range(7)]  # from the mission's seed: the same every time
 
@@ -125,25 +125,24 @@ def test_free_running_agents_are_told_the_look_intervals_their_k_came_from(tmp_p
 
 
 def test_own_clock_k_counts_each_looks_wait_for_news(tmp_path):
-    """ft-telemetry: timer [0.18, 0.22] s, a Look waits [0.15, 0.7] s (look_wait_s): Looks 0.33 s to
-    0.97 s apart, k = 3; without look_wait_s the longest wait (latency + 2 steps + silence_s) gives 5."""
+    """ft-telemetry: timer [0.45, 0.55] s, a Look waits [0.15, 0.55] s (look_wait_s): Looks 0.60 s to
+    1.15 s apart, k = 2; without look_wait_s the longest wait (latency + 2 steps + silence_s) gives 3."""
     m = load_mission(MISSIONS / "ft-telemetry.toml")
-    assert agent_look_intervals_s(m.schedule, m.perception) == pytest.approx((0.33, 0.97))
-    assert m.schedule.k == 3 == m.params.k
-    text = (MISSIONS / "ft-telemetry.toml").read_text().replace("look_wait_s = 0.7\n", "")
-    (tmp_path / "hard.toml").write_text(text.replace("leader_step_m = 0.1\n", "leader_step_m = 0.05\n"))
-    hard = load_mission(tmp_path / "hard.toml")  # k = 5 needs a shorter leader step (eps_r / (k+1)(k+2))
-    assert agent_look_intervals_s(hard.schedule, hard.perception) == pytest.approx((0.33, 1.47))
-    assert hard.schedule.k == 5
+    assert agent_look_intervals_s(m.schedule, m.perception) == pytest.approx((0.60, 1.15))
+    assert m.schedule.k == 2 == m.params.k
+    text = (MISSIONS / "ft-telemetry.toml").read_text().replace("look_wait_s = 0.55\n", "")
+    (tmp_path / "hard.toml").write_text(text)
+    hard = load_mission(tmp_path / "hard.toml")
+    assert agent_look_intervals_s(hard.schedule, hard.perception) == pytest.approx((0.60, 1.80))
+    assert hard.schedule.k == 3
     free = load_mission(MISSIONS / "free-running.toml")  # sensor perception: the timer's intervals alone
     assert agent_look_intervals_s(free.schedule, free.perception) == free.schedule.look_intervals_s()
 
 
 def test_a_k_below_the_own_clock_bound_names_the_waits(tmp_path):
-    text = (MISSIONS / "ft-telemetry.toml").read_text().replace("look_wait_s = 0.7\n", "")
-    (tmp_path / "m.toml").write_text(text.replace('kind = "free"\n', 'kind = "free"\nk = 4\n').replace(
-        "leader_step_m = 0.1\n", "leader_step_m = 0.05\n"))
-    with pytest.raises(MissionError, match=r"is 4, below the k = 5 .*wait for news \(0.15 to 1.2 s"):
+    text = (MISSIONS / "ft-telemetry.toml").read_text().replace("look_wait_s = 0.55\n", "")
+    (tmp_path / "m.toml").write_text(text.replace('kind = "free"\n', 'kind = "free"\nk = 2\n'))
+    with pytest.raises(MissionError, match=r"is 2, below the k = 3 .*wait for news \(0.15 to 1.2 s"):
         load_mission(tmp_path / "m.toml")
 
 

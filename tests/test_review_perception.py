@@ -90,10 +90,11 @@ def test_no_telemetry_section_for_a_sensor_run():
 
 @pytest.fixture(scope="session")
 def telemetry_run(tmp_path_factory):
-    """missions/ft-telemetry.toml cut to 40 s (faults at 15 s and 25 s), criteria only no_collisions."""
+    """missions/ft-telemetry.toml cut to 50 s (faults at 25 s and 35 s: every agent Looks before its
+    vehicle crashes, at 2 Hz from the common start), criteria only no_collisions."""
     text = (MISSIONS / "ft-telemetry.toml").read_text()
-    for old, new in {"duration_s = 210\n": "duration_s = 40\n", "at_s = 40\n": "at_s = 15\n",
-                     "at_s = 90\n": "at_s = 25\n"}.items():
+    for old, new in {"duration_s = 210\n": "duration_s = 50\n", "at_s = 40\n": "at_s = 25\n",
+                     "at_s = 90\n": "at_s = 35\n"}.items():
         assert old in text
         text = text.replace(old, new)
     text = text[: text.index("[criteria]")] + "[criteria]\nno_collisions = true\n"
