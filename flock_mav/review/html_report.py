@@ -1,6 +1,10 @@
-"""One self-contained HTML report: the table, the plots (embedded PNG data), the mission, the logs' state.
+"""One self-contained HTML report: the run's name and verdict first, then the pictures, then the figures.
 
-No external file, script or style sheet: the report can be mailed or archived alone.
+Order (what a reader wants first): the name and the mission's criteria, pass or fail (summary.json);
+the plots, the replay and the per-vehicle timelines; the figures table; then, folded in <details>,
+the state of every log file, the health of every link and the mission file. Blocks that do not apply
+to a run (no telemetry, no mission, no criteria) are left out, not shown empty. No external file,
+script or style sheet: the report can be mailed or archived alone.
 """
 
 from __future__ import annotations
@@ -8,83 +12,207 @@ from __future__ import annotations
 import base64
 import html
 import json
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from flock_mav.review.analyze import Review
-from flock_mav.review.table import perception_rows, rows
+from flock_mav.review.table import Row, perception_rows, rows
+from flock_mav.review.verdict import Verdict, verdict
 
 _STYLE = """
-body { font-family: sans-serif; margin: 2em; max-width: 1100px; color: #222; }
-table { border-collapse: collapse; margin: 0.5em 0 1.5em 0; font-size: 0.9em; }
-td, th { border: 1px solid #ccc; padding: 0.25em 0.6em; text-align: left; vertical-align: top; }
-th.section { background: #eee; }
-pre { background: #f6f6f6; padding: 0.8em; overflow-x: auto; font-size: 0.85em; }
+* { box-sizing: border-box; }
+body { font-family: system-ui, -apple-system, "Segoe UI", sans-serif; margin: 0; padding: 16px 24px; color: #1d2430;
+       background: #f4f6f9; }
+main { max-width: 1400px; margin: 0 auto; }
+h1 { font-size: 1.6em; margin: 0; display: flex; align-items: center; gap: 0.6em; flex-wrap: wrap; }
+h2 { font-size: 1.15em; margin: 1.2em 0 0.5em 0; }
+h3 { font-size: 0.95em; margin: 0.2em 0 0.3em 0; color: #3b4656; }
+.verdict { background: #fff; border-left: 8px solid #8a94a3; border-radius: 6px; padding: 12px 18px;
+           box-shadow: 0 1px 3px rgba(0,0,0,.08); margin-bottom: 14px; }
+.verdict.pass { border-left-color: #1f9d55; } .verdict.fail { border-left-color: #d0342c; }
+.badge { font-size: 0.7em; padding: 0.15em 0.6em; border-radius: 4px; color: #fff; background: #8a94a3;
+         letter-spacing: 0.05em; }
+.pass .badge { background: #1f9d55; } .fail .badge { background: #d0342c; }
+.sub { color: #4a5566; margin: 0.35em 0 0.5em 0; font-size: 0.92em; }
+.criteria { display: grid; grid-template-columns: max-content max-content 1fr; gap: 2px 12px; font-size: 0.88em; }
+.criteria .ok { color: #1f9d55; font-weight: 600; } .criteria .no { color: #d0342c; font-weight: 600; }
+.criteria .v { color: #3b4656; }
+.notes { color: #a3350f; font-size: 0.88em; margin: 0.4em 0 0 0; }
+.plots { display: grid; grid-template-columns: 1fr 1fr; gap: 12px; align-items: start; }
+.card { background: #fff; border-radius: 6px; padding: 8px; box-shadow: 0 1px 3px rgba(0,0,0,.08); }
+.plots .card.tall { grid-row: span 2; }
+.card img { width: 100%; display: block; }
+.wide { margin-top: 12px; }
+table { border-collapse: collapse; margin: 0.3em 0 1em 0; font-size: 0.86em; background: #fff; }
+td, th { border: 1px solid #d8dde4; padding: 0.2em 0.6em; text-align: left; vertical-align: top; }
+th.section { background: #e9edf2; }
+details { background: #fff; border-radius: 6px; padding: 6px 12px; margin: 8px 0; box-shadow: 0 1px 3px rgba(0,0,0,.08); }
+summary { cursor: pointer; font-weight: 600; }
+pre { background: #f6f7f9; padding: 0.8em; overflow-x: auto; font-size: 0.82em; }
 .warn { color: #a00; }
-img { max-width: 100%; border: 1px solid #ddd; margin: 0.3em 0; }
 """
 
+_PROBE = """
+(function () {  // where each block landed, for browser tests and anyone checking the layout
+  function mark() {
+    document.querySelectorAll('[data-probe]').forEach(function (e) {
+      var r = e.getBoundingClientRect();
+      e.setAttribute('data-top', Math.round(r.top + window.scrollY));
+      e.setAttribute('data-bottom', Math.round(r.bottom + window.scrollY));
+      e.setAttribute('data-height', Math.round(r.height));
+    });
+    document.body.setAttribute('data-viewport', window.innerWidth + 'x' + window.innerHeight);
+  }
+  window.addEventListener('load', mark);
+  window.addEventListener('resize', mark);
+})();
+"""
 
-def _table(reviews: Sequence[Review]) -> str:
-    per = [rows(r.metrics) for r in reviews]
+_TALL = ("trajectories",)
+"""Plots drawn tall: they span two rows of the picture grid."""
+
+Picture = Callable[[Review], str | None]
+"""A block of the pictures section (the replay, the timelines): HTML, or None when it does not apply."""
+
+
+def _esc(s: object) -> str:
+    return html.escape(str(s))
+
+
+def verdict_block(v: Verdict) -> str:
+    """The heading: the name, PASS/FAIL (or "no criteria"), one line about the run, each criterion."""
+    cls, badge = {True: ("pass", "PASS"), False: ("fail", "FAIL"), None: ("none", "no criteria")}[v.ok]
+    out = [f"<section class='verdict {cls}' id='verdict' data-probe='verdict' data-ok='{_esc(v.ok)}'>",
+           f"<h1>{_esc(v.name)} <span class='badge'>{badge}</span></h1>", f"<p class='sub'>{_esc(v.subtitle)}</p>"]
+    if v.criteria:
+        out.append("<div class='criteria'>")
+        for c in v.criteria:
+            mark = "<span class='ok'>&#10003; pass</span>" if c.ok else "<span class='no'>&#10007; FAIL</span>"
+            out.append(f"<div data-criterion='{_esc(c.name)}' data-ok='{_esc(c.ok)}'>{mark}</div>"
+                       f"<div>{_esc(c.name.replace('_', ' '))}</div><div class='v'>{_esc(c.value)}</div>")
+        out.append("</div>")
+    elif v.ok is None:
+        out.append("<p class='sub'>No summary.json: these logs carry no mission criteria to judge them by.</p>")
+    if v.notes:
+        out.append("<p class='notes'>" + "<br>".join(_esc(n) for n in v.notes) + "</p>")
+    out.append("</section>")
+    return "\n".join(out)
+
+
+def _plots_block(images: dict[str, bytes]) -> str:
+    if not images:
+        return ""
+    out = ["<div class='plots' data-probe='plots'>"]
+    order = sorted(images, key=lambda k: k not in _TALL)
+    for key in order:
+        b64 = base64.b64encode(images[key]).decode("ascii")
+        tall = " tall" if key in _TALL and len(images) > 2 else ""
+        out.append(f"<div class='card{tall}' data-probe='plot-{_esc(key)}'><img alt='{_esc(key)}' "
+                   f"src='data:image/png;base64,{b64}'></div>")
+    out.append("</div>")
+    return "\n".join(out)
+
+
+def _is_detail(row: Row) -> bool:
+    """Rows folded away: each log file's state and each link's health."""
+    sec, name, _ = row
+    return sec.startswith("link ") or (sec == "run" and (name.startswith("log ") or name.startswith("note ")))
+
+
+def _table(per_run: Sequence[list[Row]], titles: Sequence[str]) -> str:
     keys: list[tuple[str, str]] = []
     vals = []
-    for rs in per:
+    for rs in per_run:
         d = {}
         for s, n, v in rs:
             if (s, n) not in keys:
                 keys.append((s, n))
             d[(s, n)] = v
         vals.append(d)
+    if not keys:
+        return ""
     out = ["<table>"]
-    if len(reviews) > 1:
-        heads = "".join(f"<th>{html.escape(', '.join(Path(p).name for p in r.record.paths))}</th>" for r in reviews)
-        out.append(f"<tr><th></th>{heads}</tr>")
-    sections = list(dict.fromkeys(s for s, _ in keys))
-    for sec in sections:
-        out.append(f"<tr><th class='section' colspan='{len(reviews) + 1}'>{html.escape(sec)}</th></tr>")
+    if len(per_run) > 1:
+        out.append("<tr><th></th>" + "".join(f"<th>{_esc(t)}</th>" for t in titles) + "</tr>")
+    for sec in dict.fromkeys(s for s, _ in keys):
+        out.append(f"<tr><th class='section' colspan='{len(per_run) + 1}'>{_esc(sec)}</th></tr>")
         for s, n in keys:
             if s == sec:
-                cells = "".join(f"<td>{html.escape(d.get((s, n), '-'))}</td>" for d in vals)
-                out.append(f"<tr><td>{html.escape(n)}</td>{cells}</tr>")
+                cells = "".join(f"<td>{_esc(d.get((s, n), '-'))}</td>" for d in vals)
+                out.append(f"<tr><td>{_esc(n)}</td>{cells}</tr>")
     out.append("</table>")
     return "\n".join(out)
 
 
-def report(reviews: Sequence[Review], pngs: Sequence[dict[str, bytes]], title: str = "flock-mav review") -> str:
-    """The HTML text for one or more reviewed runs and their rendered plots."""
-    parts = [f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
-             f"<style>{_STYLE}</style></head><body>", f"<h1>{html.escape(title)}</h1>"]
-    parts.append("<h2>Figures</h2>")
-    parts.append(_table(reviews))
-    for rv, images in zip(reviews, pngs, strict=True):
-        name = ", ".join(Path(p).name for p in rv.record.paths)
-        parts.append(f"<h2>{html.escape(name)}</h2>")
-        for note in rv.record.notes:
-            cls = "" if note.status == "complete" and not note.skipped_bytes else " class='warn'"
-            parts.append(f"<p{cls}><b>{html.escape(Path(note.path).name)}</b>: {html.escape(note.status)}: "
-                         f"{html.escape(note.detail)}</p>")
-        for remark in rv.record.remarks:
-            parts.append(f"<p>{html.escape(remark)}</p>")
-        tele = perception_rows(rv.metrics)
-        if tele:  # telemetry runs only
-            pe = rv.metrics["perception"]
-            parts.append("<h3>telemetry perception</h3>")
-            parts.append(f"<p>{html.escape(pe['stale_rule'])}</p><table>")
-            parts.extend(f"<tr><td>{html.escape(n)}</td><td>{html.escape(v)}</td></tr>" for _, n, v in tele)
-            parts.append("</table>")
-        for key, data in images.items():
-            b64 = base64.b64encode(data).decode("ascii")
-            parts.append(f"<h3>{html.escape(key)}</h3><img alt='{html.escape(key)}' src='data:image/png;base64,{b64}'>")
-        parts.append("<h3>mission</h3>")
-        if rv.record.mission_text:
-            parts.append(f"<pre>{html.escape(rv.record.mission_text)}</pre>")
-        else:
-            cfg = {"algorithm": rv.record.algorithm, "model": rv.record.model, "k": rv.record.k,
-                   "params": rv.record.params, "robots": len(rv.record.robots),
-                   "crashes": [[c.robot, c.t] for c in rv.record.crashes],
-                   "obstacles": [repr(o) for o in rv.record.obstacles], "path": rv.record.path}
-            parts.append("<p>No mission file; the run's own settings:</p>")
-            parts.append(f"<pre>{html.escape(json.dumps(cfg, indent=2, default=str))}</pre>")
-    parts.append("</body></html>")
+def _logs_block(rv: Review) -> str:
+    notes = rv.record.notes
+    if not notes and not rv.record.remarks:
+        return ""
+    bad = sum(1 for n in notes if n.status != "complete" or n.skipped_bytes)
+    head = f"Logs: {len(notes)} files" + (f", {bad} damaged" if bad else ", all complete")
+    out = [f"<details data-probe='logs'{' open' if bad else ''}><summary>{_esc(head)}</summary><table>"]
+    for note in notes:
+        cls = "" if note.status == "complete" and not note.skipped_bytes else " class='warn'"
+        out.append(f"<tr{cls}><td>{_esc(Path(note.path).name)}</td><td>{_esc(note.status)}</td>"
+                   f"<td>{note.records} records</td><td>{_esc(note.detail)}</td></tr>")
+    out.append("</table>")
+    out.extend(f"<p>{_esc(r)}</p>" for r in rv.record.remarks)
+    out.append("</details>")
+    return "\n".join(out)
+
+
+def _links_block(rv: Review) -> str:
+    link_rows = [r for r in rows(rv.metrics) if r[0].startswith("link ")]
+    if not link_rows:
+        return ""
+    n = len(rv.metrics.get("links") or [])
+    return (f"<details data-probe='links'><summary>Link health: {n} links</summary>"
+            f"{_table([link_rows], [''])}</details>")
+
+
+def _mission_block(rv: Review) -> str:
+    rec = rv.record
+    if rec.mission_text:
+        return (f"<details data-probe='mission'><summary>Mission file</summary><pre>{_esc(rec.mission_text)}</pre>"
+                "</details>")
+    if rec.algorithm is None:
+        return ""  # a foreign log: no settings of ours to show
+    cfg = {"algorithm": rec.algorithm, "model": rec.model, "k": rec.k, "params": rec.params, "robots": len(rec.robots),
+           "crashes": [[c.robot, c.t] for c in rec.crashes], "obstacles": [repr(o) for o in rec.obstacles],
+           "path": rec.path}
+    return (f"<details data-probe='mission'><summary>The run's own settings (no mission file)</summary>"
+            f"<pre>{_esc(json.dumps(cfg, indent=2, default=str))}</pre></details>")
+
+
+def _perception_block(rv: Review) -> str:
+    tele = perception_rows(rv.metrics)
+    if not tele:  # telemetry runs only
+        return ""
+    pe = rv.metrics["perception"]
+    body = "".join(f"<tr><td>{_esc(n)}</td><td>{_esc(v)}</td></tr>" for _, n, v in tele)
+    return f"<h3>telemetry perception</h3><p>{_esc(pe['stale_rule'])}</p><table>{body}</table>"
+
+
+def report(reviews: Sequence[Review], pngs: Sequence[dict[str, bytes]], title: str | None = None,
+           pictures: Sequence[Picture] = ()) -> str:
+    """The HTML text for one or more reviewed runs, their rendered plots and extra picture blocks."""
+    verdicts = [verdict(rv.record) for rv in reviews]
+    title = title or (verdicts[0].name if len(verdicts) == 1 else " vs ".join(v.name for v in verdicts))
+    parts = [f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>{_esc(title)}</title>"
+             f"<meta name='viewport' content='width=device-width'><style>{_STYLE}</style></head><body><main>"]
+    for rv, v, images in zip(reviews, verdicts, pngs, strict=True):
+        parts.append(verdict_block(v))
+        parts.append(_plots_block(images))
+        for picture in pictures:
+            block = picture(rv)
+            if block:
+                parts.append(f"<div class='wide'>{block}</div>")
+    per_run = [[r for r in rows(rv.metrics) if not _is_detail(r)] for rv in reviews]
+    parts.append("<h2 data-probe='figures'>Figures</h2>")
+    parts.append(_table(per_run, [v.name for v in verdicts]))
+    for rv, v in zip(reviews, verdicts, strict=True):
+        if len(reviews) > 1:
+            parts.append(f"<h2>{_esc(v.name)}</h2>")
+        parts.extend(b for b in (_perception_block(rv), _logs_block(rv), _links_block(rv), _mission_block(rv)) if b)
+    parts.append(f"</main><script>{_PROBE}</script></body></html>")
     return "\n".join(parts)

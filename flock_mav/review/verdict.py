@@ -1,0 +1,108 @@
+"""A run's name and verdict for the top of a report: the mission's criteria, pass or fail, from summary.json.
+
+Only what the run itself says is shown: the runner's summary.json judges a mission (its criteria and
+their figures); a loose log or an engine trace has no criteria, and says so instead of a verdict.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from flock_mav.review.record import RunRecord
+
+
+@dataclass(frozen=True)
+class Criterion:
+    """One mission criterion as summary.json judged it."""
+
+    name: str
+    ok: bool
+    value: str
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """The report's heading: what the run is, whether it passed and by which criteria."""
+
+    name: str
+    ok: bool | None
+    """True or False from summary.json; None when the run has no criteria (loose logs, engine traces)."""
+    subtitle: str
+    criteria: list[Criterion] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+    """Interruptions, errors and process exits the summary records."""
+
+
+def value_text(v: Any) -> str:
+    """A criterion's figure in a few words (floats to 4 significant digits, dicts and lists inline)."""
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, float):
+        return f"{v:.4g}" if abs(v) < 1e4 else f"{v:.0f}"
+    if isinstance(v, dict):
+        return ", ".join(_field_text(str(k), x) for k, x in v.items() if x is not None)
+    if isinstance(v, list):
+        return "; ".join(value_text(x) for x in v)
+    return "-" if v is None else str(v)
+
+
+_UNITS = {"_s": "s", "_m": "m", "_mps": "m/s"}
+"""Name suffixes that carry a unit (the project's naming rule): shown after the value instead."""
+
+
+def _field_text(key: str, v: Any) -> str:
+    for suffix, unit in _UNITS.items():
+        if key.endswith(suffix) and isinstance(v, int | float) and not isinstance(v, bool):
+            return f"{key.removesuffix(suffix).replace('_', ' ')} {value_text(v)} {unit}"
+    return f"{key.replace('_', ' ')} {value_text(v)}"
+
+
+def run_name(record: RunRecord) -> str:
+    """The run's name: the mission's (summary.json), else the folder or file the logs share."""
+    summary = (record.summary or {}).get("run_summary") or {}
+    if isinstance(summary.get("mission"), str):
+        return summary["mission"]
+    if not record.paths:
+        return "run"
+    if len(record.paths) == 1:
+        return Path(record.paths[0]).name
+    common = Path(os.path.commonpath([str(Path(p).resolve()) for p in record.paths]))
+    return common.name or str(common)
+
+
+def _subtitle(record: RunRecord) -> str:
+    parts = [f"{len(record.robots)} {'vehicles' if record.time_unit == 's' else 'robots'}"]
+    if record.algorithm:
+        parts.append(f"{record.algorithm} ({record.model or '?'}, k = {record.k})" if record.k is not None
+                     else record.algorithm)
+    unit = " s" if record.time_unit == "s" else " engine time units"
+    parts.append(f"{record.end_t - record.start_t:.4g}{unit} of {record.source}")
+    if record.crashes:
+        su = " s" if record.time_unit == "s" else ""
+        parts.append("crashes: " + ", ".join(f"{record.label(c.robot)} at {c.t:.4g}{su}" for c in record.crashes))
+    return " · ".join(parts)
+
+
+def verdict(record: RunRecord) -> Verdict:
+    """The verdict of a reviewed run, from its summary.json when it has one."""
+    summary = (record.summary or {}).get("run_summary") or {}
+    criteria = summary.get("criteria")
+    name, sub = run_name(record), _subtitle(record)
+    if not isinstance(criteria, dict):
+        return Verdict(name, None, sub)
+    rows = [Criterion(str(k), bool(c.get("ok")), value_text(c.get("value")))
+            for k, c in criteria.items() if isinstance(c, dict)]
+    notes = []
+    if summary.get("interrupted"):
+        notes.append(f"interrupted by {summary['interrupted']}")
+    if summary.get("error"):
+        notes.append(f"error: {summary['error']}")
+    for e in summary.get("process_exits") or []:
+        when = e.get("mission_t_s")
+        notes.append(f"{e.get('process')} exited with code {e.get('returncode')}"
+                     + ("" if when is None else f" at mission t = {when} s"))
+    ok = summary.get("ok")
+    return Verdict(name, bool(ok) if ok is not None else all(c.ok for c in rows), sub, rows, notes)
