@@ -46,7 +46,8 @@ h3 { font-size: 0.95em; margin: 0.2em 0 0.3em 0; color: #3b4656; }
 table { border-collapse: collapse; margin: 0.3em 0 1em 0; font-size: 0.86em; background: #fff; }
 td, th { border: 1px solid #d8dde4; padding: 0.2em 0.6em; text-align: left; vertical-align: top; }
 th.section { background: #e9edf2; }
-details { background: #fff; border-radius: 6px; padding: 6px 12px; margin: 8px 0; box-shadow: 0 1px 3px rgba(0,0,0,.08); }
+details { background: #fff; border-radius: 6px; padding: 6px 12px; margin: 8px 0;
+          box-shadow: 0 1px 3px rgba(0,0,0,.08); }
 summary { cursor: pointer; font-weight: 600; }
 pre { background: #f6f7f9; padding: 0.8em; overflow-x: auto; font-size: 0.82em; }
 .warn { color: #a00; }
@@ -116,7 +117,7 @@ def _plots_block(images: dict[str, bytes]) -> str:
 def _is_detail(row: Row) -> bool:
     """Rows folded away: each log file's state and each link's health."""
     sec, name, _ = row
-    return sec.startswith("link ") or (sec == "run" and (name.startswith("log ") or name.startswith("note ")))
+    return sec.startswith("link ") or (sec == "run" and name.startswith(("log ", "note ")))
 
 
 def _table(per_run: Sequence[list[Row]], titles: Sequence[str]) -> str:
