@@ -10,7 +10,7 @@ import json
 from pathlib import Path
 
 import pytest
-from browser import dump_dom, elements, file_url, screenshot
+from browser import dump_dom, elements, file_url, screenshot, text_of
 from test_review_dialect import write_run
 from test_review_tlog import flight, write
 
@@ -59,6 +59,10 @@ def test_verdict_and_plots_are_on_the_first_screen(report_page: Path, tmp_path: 
     assert int(trajectories["data-top"]) < 900 - 300  # at least 300 px of the plot on the first screen
     assert int(probes["plot-detection"]["data-top"]) < 900 - 300
     assert int(probes["figures"]["data-top"]) > int(trajectories["data-bottom"])  # the table comes after
+    # the replay is embedded below the plots, and its script ran
+    assert int(probes["replay"]["data-top"]) > int(trajectories["data-top"])
+    state = json.loads(text_of(dom, "replay-state-0"))
+    assert state["frames"] > 50 and [v["robot"] for v in state["vehicles"]] == [0, 1, 2]
     png = screenshot(file_url(report_page), tmp_path / "first.png", tmp_path / "profile")
     from matplotlib.image import imread
 

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from flock_mav.errors import ParameterError
-from flock_mav.review import html_report, plots
+from flock_mav.review import html_report, plots, replay, verdict
 from flock_mav.review.analyze import ReviewOptions, metrics_document, review
 from flock_mav.review.load import load_runs
 from flock_mav.review.table import format_rows, rows
@@ -22,6 +22,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--html", metavar="FILE", help="write one self-contained HTML report here")
     p.add_argument("--json", metavar="FILE", help="write the metrics (metrics.json) here")
     p.add_argument("--plots", metavar="DIR", help="write the PNG plots into this folder")
+    p.add_argument("--replay", metavar="FILE",
+                   help="write the animated replay alone here (self-contained HTML; the report embeds it too)")
     p.add_argument("--d", type=float, metavar="M", help="polygon edge d (default: the run's parameters)")
     p.add_argument("--eps-r", type=float, metavar="M", help="epsilon_r of Definition 15 (default: the run's)")
     p.add_argument("--xi", type=float, metavar="M", help="xi of Definition 12 (default: the run's)")
@@ -68,6 +70,14 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         Path(args.json).write_text(json.dumps(metrics_document(reviews), indent=2) + "\n", encoding="utf-8")
         print(f"metrics: {args.json}", file=sys.stderr)
+    if args.replay:
+        if len(reviews) != 1:
+            raise ParameterError("--replay", "replays one run (give one run, without --compare)", args.paths)
+        doc = replay.replay_data(reviews[0])
+        text = replay.page(doc, f"{verdict.run_name(reviews[0].record)}: replay")
+        Path(args.replay).write_text(text, encoding="utf-8")
+        print(f"replay: {args.replay} ({len(doc['t'])} frames, {replay.size_text(len(text.encode()))})",
+              file=sys.stderr)
     if args.plots or args.html:
         pngs = [plots.render(r) for r in reviews]
         if args.plots:
@@ -77,6 +87,7 @@ def run(args: argparse.Namespace) -> int:
             shown = ", ".join(str(p) for p in written) or "none (no positions in these logs)"
             print(f"plots: {shown}", file=sys.stderr)
         if args.html:
-            Path(args.html).write_text(html_report.report(reviews, pngs), encoding="utf-8")
+            text = html_report.report(reviews, pngs, pictures=html_report.PICTURES)
+            Path(args.html).write_text(text, encoding="utf-8")
             print(f"report: {args.html}", file=sys.stderr)
     return 0

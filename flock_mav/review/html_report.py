@@ -15,6 +15,7 @@ import json
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+from flock_mav.review import replay
 from flock_mav.review.analyze import Review
 from flock_mav.review.table import Row, perception_rows, rows
 from flock_mav.review.verdict import Verdict, verdict
@@ -72,8 +73,20 @@ _PROBE = """
 _TALL = ("trajectories",)
 """Plots drawn tall: they span two rows of the picture grid."""
 
-Picture = Callable[[Review], str | None]
-"""A block of the pictures section (the replay, the timelines): HTML, or None when it does not apply."""
+Picture = Callable[[Review, int], str | None]
+"""A block of the pictures section (the replay, the timelines) of the run with this index: HTML, or None
+when it does not apply."""
+
+
+def replay_picture(rv: Review, index: int) -> str | None:
+    """The embedded replay (None when the run has no positions to replay)."""
+    if not rv.record.tracks:
+        return None
+    return replay.block(replay.replay_data(rv), index=index)
+
+
+PICTURES: tuple[Picture, ...] = (replay_picture,)
+"""The picture blocks `flock-mav review --html` adds after the plots."""
 
 
 def _esc(s: object) -> str:
@@ -200,12 +213,13 @@ def report(reviews: Sequence[Review], pngs: Sequence[dict[str, bytes]], title: s
     verdicts = [verdict(rv.record) for rv in reviews]
     title = title or (verdicts[0].name if len(verdicts) == 1 else " vs ".join(v.name for v in verdicts))
     parts = [f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>{_esc(title)}</title>"
-             f"<meta name='viewport' content='width=device-width'><style>{_STYLE}</style></head><body><main>"]
-    for rv, v, images in zip(reviews, verdicts, pngs, strict=True):
+             f"<meta name='viewport' content='width=device-width'><style>{_STYLE}{replay.style()}</style></head>"
+             "<body><main>"]
+    for i, (rv, v, images) in enumerate(zip(reviews, verdicts, pngs, strict=True)):
         parts.append(verdict_block(v))
         parts.append(_plots_block(images))
         for picture in pictures:
-            block = picture(rv)
+            block = picture(rv, i)
             if block:
                 parts.append(f"<div class='wide'>{block}</div>")
     per_run = [[r for r in rows(rv.metrics) if not _is_detail(r)] for rv in reviews]
@@ -215,5 +229,5 @@ def report(reviews: Sequence[Review], pngs: Sequence[dict[str, bytes]], title: s
         if len(reviews) > 1:
             parts.append(f"<h2>{_esc(v.name)}</h2>")
         parts.extend(b for b in (_perception_block(rv), _logs_block(rv), _links_block(rv), _mission_block(rv)) if b)
-    parts.append(f"</main><script>{_PROBE}</script></body></html>")
+    parts.append(f"</main><script>{_PROBE}</script><script>{replay.script()}</script></body></html>")
     return "\n".join(parts)

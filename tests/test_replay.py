@@ -1,0 +1,66 @@
+"""The replay: self-contained, sized, and in a real browser it draws a crashed vehicle as crashed.
+
+The run folder is the dialect run of tests/test_review_dialect.py (vehicle 2 crashes at t = 3 s;
+vehicle 0 suspects it from 4.0 s, vehicle 1 from 3.5 s; vehicle 1 wrongly suspects 0 in [1, 2)).
+The page is stepped by its URL fragment (#t=SECONDS) and read back from its JSON state element and
+from a screenshot's pixels.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import pytest
+from browser import dump_dom, file_url, screenshot, text_of
+from test_review_dialect import CRASH_T, write_run
+
+from flock_mav.cli import main
+
+
+@pytest.fixture(scope="module")
+def replay_page(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    folder = write_run(tmp_path_factory.mktemp("replay") / "run")
+    page = folder.parent / "replay.html"
+    assert main(["review", str(folder), "--replay", str(page), "--formation-samples", "40"]) == 0
+    return page
+
+
+def state_at(page: Path, profile: Path, fragment: str, budget_ms: int = 1500) -> dict:
+    dom = dump_dom(file_url(page, fragment), profile, budget_ms)
+    return json.loads(text_of(dom, "replay-state-0"))
+
+
+def test_the_replay_is_self_contained_and_says_its_size(replay_page: Path) -> None:
+    text = replay_page.read_text()
+    assert not re.search(r"<script[^>]+src=|<link[^>]+href=|https?://|@import", text)
+    m = re.search(r"3 vehicles, (\d+) frames, one every ([\d.]+) s; replay data ([\d.]+) (B|KB)", text)
+    assert m is not None and int(m.group(1)) > 50
+
+
+def test_stepping_to_the_crash_draws_the_crashed_vehicle_crashed(replay_page: Path, tmp_path: Path) -> None:
+    before = state_at(replay_page, tmp_path / "p", f"t={CRASH_T - 0.5}")
+    assert before["crashed"] == [] and before["vehicles"][2]["style"] == "flying"
+    after = state_at(replay_page, tmp_path / "p", "t=4.5")
+    assert after["t"] == pytest.approx(4.5, abs=0.05)
+    v2 = after["vehicles"][2]
+    assert after["crashed"] == [2] and v2["style"] == "crashed"
+    assert sorted(v2["suspected_by"]) == [0, 1] and after["false_suspicions_drawn"] == 0
+    assert after["vehicles"][0]["style"] == "leader"  # every agent believes vehicle 0 leads
+    mistake = state_at(replay_page, tmp_path / "p", "t=1.5")
+    assert mistake["false_suspicions_drawn"] == 1 and mistake["vehicles"][1]["suspects"] == [0]
+    # what the reader sees: a red cross where vehicle 2 is, a non-red dot where vehicle 0 is
+    from matplotlib.image import imread
+
+    img = imread(screenshot(file_url(replay_page, "t=4.5"), tmp_path / "crash.png", tmp_path / "p", 1500))
+    r, g, b = img[v2["page_y"], v2["page_x"], :3]
+    assert r > 0.6 and g < 0.4 and b < 0.4, (r, g, b)
+    v0 = after["vehicles"][0]
+    r, g, b = img[v0["page_y"], v0["page_x"], :3]
+    assert not (r > 0.6 and g < 0.4 and b < 0.4), (r, g, b)
+
+
+def test_play_advances_the_replay(replay_page: Path, tmp_path: Path) -> None:
+    s = state_at(replay_page, tmp_path / "p", "t=0&play", budget_ms=3000)
+    assert s["t"] > 1.0
