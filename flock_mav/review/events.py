@@ -7,6 +7,7 @@ simulator's clock zero (`RunRecord.sim_epoch_s`).
 
 from __future__ import annotations
 
+import math
 import tomllib
 from typing import Any
 
@@ -32,29 +33,32 @@ def _duration_s(mission_text: str | None) -> float | None:
     return float(v) if isinstance(v, int | float) and not isinstance(v, bool) else None
 
 
-def mission_events(review: Review, takeoffs: dict[int, float] | None = None,
-                   landings: dict[int, float] | None = None) -> list[dict[str, Any]]:
-    """[{t, kind, label}] sorted by time; `takeoffs` / `landings`: per vehicle, from its timeline."""
+def mission_events(review: Review) -> list[dict[str, Any]]:
+    """[{t, kind, label}] sorted by time; takeoff and landing from the vehicles' timelines (first armed,
+    first landing mode after the handover), the rest from summary.json, the log's crashes and review."""
     rec = review.record
     out: list[dict[str, Any]] = []
+    summary = (rec.summary or {}).get("run_summary") or {}
+    hand = _sim_to_record(review, summary.get("handover_t_s"))
+    takeoffs = {v: t for v, tl in rec.timelines.items() if (t := tl.first_armed()) is not None}
+    after = hand if hand is not None else -math.inf
+    landings = {v: t for v, tl in rec.timelines.items() if (t := tl.landing(after)) is not None}
     if takeoffs:
         t = min(takeoffs.values())
         out.append({"t": t, "kind": "takeoff", "label": f"takeoff ({len(takeoffs)} armed)"})
-    summary = (rec.summary or {}).get("run_summary") or {}
-    hand = _sim_to_record(review, summary.get("handover_t_s"))
     if hand is not None:
         out.append({"t": hand, "kind": "handover", "label": "handover to the agents"})
         duration = _duration_s(rec.mission_text)
         if duration is not None:
             out.append({"t": hand + duration, "kind": "mission end", "label": "mission over: landing"})
     for c in rec.crashes:
-        out.append({"t": c.t, "kind": "crash", "label": f"crash of {rec.label(c.robot)}"})
+        out.append({"t": c.t, "kind": "crash", "label": f"crash of {rec.label(c.robot)}", "robot": c.robot})
     for d in (review.metrics.get("detection") or {}).get("per_crash", []):
         after = d.get("all_correct_detect_after")
         if after is not None:
-            out.append({"t": d["t_crash"] + after, "kind": "detection",
+            out.append({"t": d["t_crash"] + after, "kind": "detection", "robot": d["robot"],
                         "label": f"every correct agent suspects {d['robot']}"})
     if landings:
-        t = max(landings.values())
-        out.append({"t": t, "kind": "landing", "label": f"landed ({len(landings)} in LAND)"})
+        out.append({"t": min(landings.values()), "kind": "landing",
+                    "label": f"landing ({len(landings)} vehicles in a landing mode)"})
     return sorted(out, key=lambda e: (e["t"], KINDS.index(e["kind"])))

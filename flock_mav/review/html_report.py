@@ -42,6 +42,7 @@ h3 { font-size: 0.95em; margin: 0.2em 0 0.3em 0; color: #3b4656; }
 .plots { display: grid; grid-template-columns: 1fr 1fr; gap: 12px; align-items: start; }
 .card { background: #fff; border-radius: 6px; padding: 8px; box-shadow: 0 1px 3px rgba(0,0,0,.08); }
 .plots .card.tall { grid-row: span 2; }
+.plots .card.full { grid-column: 1 / -1; }
 .card img { width: 100%; display: block; }
 .wide { margin-top: 12px; }
 table { border-collapse: collapse; margin: 0.3em 0 1em 0; font-size: 0.86em; background: #fff; }
@@ -72,6 +73,8 @@ _PROBE = """
 
 _TALL = ("trajectories",)
 """Plots drawn tall: they span two rows of the picture grid."""
+_FULL = ("timeline",)
+"""Plots drawn across the whole width, after the others."""
 
 Picture = Callable[[Review, int], str | None]
 """A block of the pictures section (the replay, the timelines) of the run with this index: HTML, or None
@@ -85,7 +88,40 @@ def replay_picture(rv: Review, index: int) -> str | None:
     return replay.block(replay.replay_data(rv), index=index)
 
 
-PICTURES: tuple[Picture, ...] = (replay_picture,)
+TEXTS_SHOWN = 12
+"""STATUSTEXT lines shown unfolded; more are folded."""
+
+
+def timeline_tables(rv: Review, index: int) -> str | None:
+    """Each vehicle's flight modes (mode, from, to, duration, as mavflightmodes lists them) and every
+    STATUSTEXT, from the timelines (None for runs without MAVLink heartbeats)."""
+    tls = rv.record.timelines
+    if not tls:
+        return None
+    rows_ = []
+    for v in sorted(tls):
+        tl = tls[v]
+        for mode, a, b in tl.mode_spans():
+            rows_.append(f"<tr data-sysid='{tl.sysid}' data-mode='{_esc(mode)}'><td>sysid {tl.sysid}</td>"
+                         f"<td>{_esc(mode)}</td><td>{a:.2f}</td><td>{b:.2f}</td><td>{b - a:.2f} s</td></tr>")
+    modes = ("<details data-probe='modes'><summary>Flight modes per vehicle "
+             f"({len(rows_)} stretches)</summary><table><tr><th>vehicle</th><th>mode</th><th>from (s)</th>"
+             f"<th>to (s)</th><th>for</th></tr>{''.join(rows_)}</table></details>")
+    texts = sorted((t, tl.sysid, sev, text) for tl in tls.values() for t, sev, text in tl.texts)
+    if not texts:
+        return modes
+    from flock_mav.review.timeline import SEVERITY
+
+    body = "".join(f"<tr data-sysid='{sid}'><td>{t:.2f}</td><td>sysid {sid}</td>"
+                   f"<td>{_esc(SEVERITY[sev] if 0 <= sev < len(SEVERITY) else sev)}</td><td>{_esc(text)}</td></tr>"
+                   for t, sid, sev, text in texts)
+    head = "<tr><th>t (s)</th><th>vehicle</th><th>severity</th><th>text</th></tr>"
+    fold = len(texts) > TEXTS_SHOWN
+    return (f"{modes}<details data-probe='statustext'{'' if fold else ' open'}><summary>STATUSTEXT: "
+            f"{len(texts)} messages</summary><table>{head}{body}</table></details>")
+
+
+PICTURES: tuple[Picture, ...] = (replay_picture, timeline_tables)
 """The picture blocks `flock-mav review --html` adds after the plots."""
 
 
@@ -117,10 +153,11 @@ def _plots_block(images: dict[str, bytes]) -> str:
     if not images:
         return ""
     out = ["<div class='plots' data-probe='plots'>"]
-    order = sorted(images, key=lambda k: k not in _TALL)
+    order = sorted(images, key=lambda k: (k in _FULL, k not in _TALL))
+    halves = len([k for k in images if k not in _FULL])
     for key in order:
         b64 = base64.b64encode(images[key]).decode("ascii")
-        tall = " tall" if key in _TALL and len(images) > 2 else ""
+        tall = " tall" if key in _TALL and halves > 2 else " full" if key in _FULL else ""
         out.append(f"<div class='card{tall}' data-probe='plot-{_esc(key)}'><img alt='{_esc(key)}' "
                    f"src='data:image/png;base64,{b64}'></div>")
     out.append("</div>")

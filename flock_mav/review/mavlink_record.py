@@ -28,6 +28,7 @@ from flock_mav.protocol.geodesy import GeoPoint, TangentPlane
 from flock_mav.protocol.identity import AGENT_COMPID, GCS_SYSID, truth_index
 from flock_mav.protocol.units import e7_to_deg
 from flock_mav.review.record import Activation, Collision, Corruption, Crash, LinkLog, RunRecord, SourceNote, Track
+from flock_mav.review.timeline import timelines_from_scans
 from flock_mav.review.tlog import TlogScan, own_dialect
 
 NO_INDEX = 65535
@@ -361,6 +362,7 @@ def record_from_scans(scans: list[TlogScan], source: str = "tlog", origin: GeoPo
         notes=[note_of(s, t0) for s in scans],
     )
     record.t0_us = t0
+    record.timelines = timelines_from_scans(live, t0, vehicle_ids)
     record.sim_epoch_s = None if epoch is None else (epoch - t0) / 1e6
     record.activations = _beliefs(live, t0, t0 if epoch is None else epoch, record, home, ev, match_m)
     if ev.looks:

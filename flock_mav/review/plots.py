@@ -1,7 +1,9 @@
 """PNG plots of a reviewed run (matplotlib's Agg canvas: files only, no display, no pyplot state).
 
 trajectories (obstacles, starts, ends, crash and detection markers), formation error over time with
-its tolerance, each observer's suspicion timeline, and minimum separation over time.
+its tolerance, each observer's suspicion timeline, minimum separation over time, and each vehicle's
+timeline (flight mode, armed, STATUSTEXT, altitude, battery). Every time plot marks the mission's
+events (takeoff, handover, crashes, detections, mission end, landing).
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from matplotlib.figure import Figure
 
 from flock_mav.plot import draw_obstacles
 from flock_mav.review.analyze import Review
+from flock_mav.review.events import mission_events
 
 DPI = 100
 
@@ -31,14 +34,24 @@ def _unit(review: Review) -> str:
     return "s" if review.record.time_unit == "s" else "engine time"
 
 
-def _crash_lines(ax, review: Review) -> None:  # type: ignore[no-untyped-def]
+EVENT_STYLE = {"takeoff": ("tab:blue", ":"), "handover": ("tab:green", "-."), "crash": ("tab:red", "--"),
+               "detection": ("black", ":"), "mission end": ("0.45", "-."), "landing": ("tab:purple", ":")}
+"""How each mission event kind is drawn on time plots: colour, line style."""
+
+
+def _crash_lines(ax, review: Review, labels: bool = True) -> None:  # type: ignore[no-untyped-def]
+    """Memory-corruption windows and every mission event as a vertical line (labelled at the top)."""
     for k, w in enumerate(review.record.corruptions):
         ax.axvspan(w.start_t, w.end_t, color="tab:purple", alpha=0.12, zorder=0,
                    label="memory corruption" if k == 0 else None)
-    for c in review.record.crashes:
-        ax.axvline(c.t, color="tab:red", lw=0.8, ls="--", zorder=1)
-        ax.text(c.t, 1.0, f" crash {c.robot}", color="tab:red", fontsize=7, va="top",
-                transform=ax.get_xaxis_transform())
+    for k, e in enumerate(mission_events(review)):
+        color, ls = EVENT_STYLE[e["kind"]]
+        ax.axvline(e["t"], color=color, lw=0.8, ls=ls, zorder=1)
+        if labels:
+            short = {"crash": f"crash {e.get('robot')}", "detection": f"all detect {e.get('robot')}"}
+            ax.text(e["t"], 1.0 - 0.07 * (k % 3), " " + short.get(e["kind"], e["kind"]), color=color, fontsize=7,
+                    va="top",
+                    transform=ax.get_xaxis_transform())
 
 
 def trajectories(review: Review) -> Figure | None:
@@ -182,11 +195,80 @@ def separation(review: Review) -> Figure | None:
     return fig
 
 
+SEVERE = 3
+"""STATUSTEXT severities up to this (MAV_SEVERITY_ERROR) are drawn red, WARNING orange, the rest grey."""
+
+
+def timeline(review: Review) -> Figure | None:
+    """Per vehicle: flight mode (bands, named), armed (black bar), STATUSTEXT (ticks); altitude; battery."""
+    tls = review.record.timelines
+    if not tls:
+        return None
+    vids = sorted(tls)
+    has_batt = any(len(tl.battery_t) for tl in tls.values())
+    heights = [max(1.4, 0.42 * len(vids) + 0.6), 2.0] + ([1.5] if has_batt else [])
+    fig = _figure(13.0, sum(heights) + 0.9)
+    axes = fig.subplots(len(heights), 1, sharex=True, gridspec_kw={"height_ratios": heights})
+    ax = axes[0]
+    names = sorted({m for tl in tls.values() for _, m in tl.modes})
+    cmap = {m: f"C{i % 10}" for i, m in enumerate(names)}
+    span = max(review.record.end_t - review.record.start_t, 1e-9)
+    for row, v in enumerate(vids):
+        tl = tls[v]
+        for mode, a, b in tl.mode_spans():
+            ax.broken_barh([(a, max(b - a, 1e-9))], (row - 0.32, 0.64), color=cmap[mode], alpha=0.55, lw=0)
+            if (b - a) / span > 0.045:
+                ax.text((a + b) / 2, row, mode, ha="center", va="center", fontsize=7)
+        armed = [(t, a) for t, a in tl.armed]
+        for k, (t, a) in enumerate(armed):
+            if a:
+                end = armed[k + 1][0] if k + 1 < len(armed) else tl.end_t
+                ax.broken_barh([(t, max(end - t, 1e-9))], (row - 0.44, 0.1), color="black")
+        crash = review.record.crash_times.get(v)
+        if crash is not None:
+            ax.broken_barh([(crash, max(tl.end_t, review.record.end_t) - crash)], (row - 0.32, 0.64),
+                           facecolor="none", edgecolor="tab:red", hatch="xx", lw=0)
+            ax.text(crash, row, " crashed", color="tab:red", fontsize=7, va="center")
+        for t, sev, _ in tl.texts:
+            color = "tab:red" if sev <= SEVERE else "tab:orange" if sev == SEVERE + 1 else "0.5"
+            ax.plot([t], [row + 0.38], marker="v", ms=5, color=color, ls="none")
+    ax.set_yticks(range(len(vids)), [f"sysid {tls[v].sysid}" for v in vids], fontsize=7)
+    ax.set_ylim(-0.6, len(vids) - 0.4)
+    ax.invert_yaxis()
+    ax.set_title("flight mode per vehicle (black bar: armed; v: STATUSTEXT, red error, orange warning)", fontsize=9)
+    _crash_lines(ax, review)
+    ax = axes[1]
+    many = len(vids) > 10
+    for v in vids:
+        tl = tls[v]
+        if len(tl.altitude_t):
+            ax.plot(tl.altitude_t, tl.altitude_m, lw=0.9, label=None if many else f"sysid {tl.sysid}")
+    ax.set_ylabel("altitude (m)", fontsize=8)
+    if not many and any(len(tls[v].altitude_t) for v in vids):
+        ax.legend(fontsize=6, loc="upper right", ncol=min(len(vids), 8))
+    _crash_lines(ax, review, labels=False)
+    if has_batt:
+        ax = axes[2]
+        for v in vids:
+            tl = tls[v]
+            if len(tl.battery_t):
+                ax.plot(tl.battery_t, tl.battery_pct, lw=0.9)
+        ax.set_ylabel("battery (%)", fontsize=8)
+        ax.set_ylim(-3, 103)
+        _crash_lines(ax, review, labels=False)
+    axes[-1].set_xlabel(f"t ({_unit(review)})")
+    for a in axes:
+        a.tick_params(labelsize=7)
+    fig.tight_layout()
+    return fig
+
+
 PLOTS: dict[str, Callable[[Review], Figure | None]] = {
     "trajectories": trajectories,
     "formation": formation_error,
     "detection": detection_timeline,
     "separation": separation,
+    "timeline": timeline,
 }
 """name -> figure builder; a builder returns None when the run lacks what it draws."""
 

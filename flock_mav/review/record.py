@@ -162,6 +162,9 @@ class RunRecord:
     """Telemetry perception: the activations each agent's last status record counts (by vehicle)."""
     swarm_fixes: dict[tuple[int, int], Any] = field(default_factory=dict)
     """(receiver, sender) vehicle -> sorted record times of the sender's fixes the receiver's radio delivered."""
+    timelines: dict[int, Any] = field(default_factory=dict)
+    """MAVLink logs: each vehicle's flight mode, armed state, altitude, battery and STATUSTEXT
+    (flock_mav.review.timeline.VehicleTimeline), by vehicle id."""
     exact_breakpoints: bool = False
     """True when tracks hold every point where motion changes (engine): minima between samples are exact."""
 
