@@ -14,8 +14,8 @@ from typing import Any, TextIO
 import numpy as np
 
 from flock_mav.atomic import write_json_atomic
-from flock_mav.mission.runner import METRICS_FILE, SUMMARY_FILE, RunState, run_mission
-from flock_mav.mission.spec import Mission, speedup_arg
+from flock_mav.mission.runner import METRICS_FILE, SUMMARY_FILE, RunState, StatusObserver, run_mission
+from flock_mav.mission.spec import Mission, load_mission, speedup_arg, with_overrides
 from flock_mav.signals import StopSignals
 
 NOT_FLOWN = "nothing flew"
@@ -27,6 +27,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("mission", metavar="MISSION", help="mission TOML file (validated before anything starts)")
     p.add_argument("--out", metavar="DIR", help="run folder (default runs/NAME-TIMESTAMP)")
     p.add_argument("--speedup", type=speedup_arg, help="override the mission's speed-up (> 0, or max)")
+    p.add_argument("--live", action="store_true",
+                   help="serve a live view of the flight on 127.0.0.1 (a free port; the printed URL carries its "
+                        "token)")
     p.add_argument("--overwrite", action="store_true",
                    help="replace the previous run in --out (its files are removed first); without it a used "
                         "run folder is refused")
@@ -264,19 +267,31 @@ def finish(mission: Mission, state: RunState, signals: StopSignals | None = None
 
 
 def fly_and_finish(path: str | Path, out_dir: str | Path | None, progress: Callable[[str], None] = print,
-                   speedup: float | None = None, overwrite: bool = False) -> tuple[dict[str, Any], RunState]:
+                   speedup: float | None = None, overwrite: bool = False,
+                   observer: StatusObserver | None = None) -> tuple[dict[str, Any], RunState]:
     """Fly a mission file and write its metrics.json and summary.json; every stop signal from the start
     to the written summary is recorded, none cuts the review or the summary short."""
     with StopSignals() as signals:
         mission, state = run_mission(path, out_dir, progress, speedup=speedup, overwrite=overwrite,
-                                     signals=signals)
+                                     signals=signals, observer=observer)
         return finish(mission, state, signals, progress), state
 
 
 def run(args: argparse.Namespace) -> int:
     """Fly, write summary.json, print the table; exit 0 only when every criterion holds."""
-    doc, state = fly_and_finish(args.mission, args.out, progress=lambda s: print(s, flush=True),
-                                speedup=args.speedup, overwrite=args.overwrite)
+    view = None
+    if getattr(args, "live", False):
+        from flock_mav.mission.live_view import LiveView
+
+        view = LiveView(with_overrides(load_mission(args.mission), speedup=args.speedup)).start()
+        print(f"live view: {view.url}", flush=True)
+    try:
+        doc, state = fly_and_finish(args.mission, args.out, progress=lambda s: print(s, flush=True),
+                                    speedup=args.speedup, overwrite=args.overwrite,
+                                    observer=None if view is None else view.observe)
+    finally:
+        if view is not None:
+            view.close()
     print_summary(doc)
     print(f"run folder: {state.out_dir}", file=sys.stderr)
     return 0 if doc["ok"] else 1

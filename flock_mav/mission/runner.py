@@ -34,6 +34,9 @@ from flock_mav.mission.world import obstacles_latlon, path_latlon, world_documen
 from flock_mav.signals import StopSignals
 from sim_vehicle.config import SimConfig
 
+StatusObserver = Callable[[dict[str, Any], float, Callable[[], dict[int, dict[str, Any]]]], None]
+"""(status, mission time, the agents' latest beliefs on demand) -> None: sees the flight as it goes."""
+
 FAULT_TOLERANT = ("ft", "fr", "fr-mc")
 """Algorithms that detect crashes by stillness: with telemetry they keep silent neighbours (the crash model)."""
 READY_TIMEOUT_S = 30.0
@@ -180,8 +183,10 @@ class MissionRunner:
 
     def __init__(self, mission: Mission, out_dir: Path, progress: Callable[[str], None] = print,
                  speedup: float | None = None, lockstep: bool | None = None,
-                 signals: StopSignals | None = None) -> None:
+                 signals: StopSignals | None = None, observer: StatusObserver | None = None) -> None:
         self.m = mission
+        self.observer = observer
+        """Called with every status polled after the handover (the live view); it must not block."""
         self.out = out_dir
         self.progress = progress
         self.speedup = mission.schedule.speedup if speedup is None else speedup
@@ -361,6 +366,12 @@ class MissionRunner:
                 while pending and pending[0].at_s <= t:
                     await self._apply_runner_fault(pending.pop(0), status)
                 self._note_exits(t)
+                if self.observer is not None:
+                    try:
+                        self.observer(status, t, self._beliefs)
+                    except Exception as exc:  # a view of the run never stops the run
+                        self.observer = None
+                        self.progress(f"  ! the live view stopped ({type(exc).__name__}: {exc}); the mission goes on")
                 if time.monotonic() >= next_line or t >= self.m.duration_s:
                     self.state.statuses.append(_compact(status))
                     self.progress(_progress_line(status, t, self.m, self._beliefs()))
@@ -497,12 +508,13 @@ def _tail(path: Path, lines: int = 5) -> str:
 
 def run_mission(path: str | Path, out_dir: str | Path | None = None, progress: Callable[[str], None] = print,
                 speedup: float | None = None, overwrite: bool = False,
-                signals: StopSignals | None = None) -> tuple[Mission, RunState]:
+                signals: StopSignals | None = None,
+                observer: StatusObserver | None = None) -> tuple[Mission, RunState]:
     """Load, validate and fly a mission file (nothing starts if the file is invalid or the run folder
-    is a used one and `overwrite` is not given)."""
+    is a used one and `overwrite` is not given); `observer` sees every status after the handover."""
     mission = with_overrides(load_mission(path), speedup=speedup)
     out = Path(out_dir) if out_dir else Path("runs") / f"{mission.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     claim_run_folder(out, overwrite)
-    runner = MissionRunner(mission, out, progress, signals=signals)
+    runner = MissionRunner(mission, out, progress, signals=signals, observer=observer)
     state = asyncio.run(runner.fly())
     return mission, state

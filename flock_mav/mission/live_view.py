@@ -1,0 +1,210 @@
+"""`flock-mav run MISSION --live`: the replay view served on 127.0.0.1 while the mission flies.
+
+`LiveFeed` (no I/O) turns the simulator's status (ground truth, as the runner polls it) and the
+agents' latest beliefs into replay frames: positions in the thesis frame about the mission origin
+(flock_mav.mission.live), crashes, the believed leader, mission events. `LiveView` serves it: a
+ThreadingHTTPServer on 127.0.0.1 at a free port, a random token in the printed URL (every request
+without it is refused with 403), the page at `/` and the frames at `/feed?since=N` (long polling:
+the answer waits up to LONG_POLL_S for a new frame). The server only reads the feed; a page that
+is closed, slow or never opened changes nothing in the run.
+"""
+
+from __future__ import annotations
+
+import http.server
+import json
+import secrets
+import threading
+import time
+import urllib.parse
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from flock_mav.mission.live import world_xy
+from flock_mav.mission.spec import Mission
+from flock_mav.obstacles import ConvexPolygon, Disc
+from flock_mav.review import replay
+
+FRAME_WALL_S = 0.2
+"""A new frame at most this often (wall seconds): five updates a second whatever the speed-up."""
+LONG_POLL_S = 1.0
+"""How long a /feed request waits for a new frame before answering with none."""
+MAX_FRAMES_PER_ANSWER = 2000
+
+
+class LiveFeed:
+    """Replay frames built from status dicts, thread-safe, with a wait for the next frame."""
+
+    def __init__(self, mission: Mission) -> None:
+        self.m = mission
+        n = mission.vehicles.count
+        self.meta: dict[str, Any] = {
+            "format": replay.REPLAY_FORMAT, "version": replay.REPLAY_VERSION, "time_unit": "s",
+            "robots": list(range(n)), "labels": [f"vehicle {i} (sysid {i + 1})" for i in range(n)],
+            "scale": replay.CM, "obstacles": _obstacles(mission),
+            "path": [[float(x), float(y)] for x, y in mission.leader.waypoints],
+            "range_m": _finite(mission.sensing.range_m), "name": mission.name,
+        }
+        self.t: list[float] = []
+        self.x: list[list[int | None]] = [[] for _ in range(n)]
+        self.y: list[list[int | None]] = [[] for _ in range(n)]
+        self.crashes: list[dict[str, Any]] = []
+        self.leader: list[list[float]] = []
+        self.events: list[dict[str, Any]] = []
+        self.suspected: list[int | None] = [None] * n
+        self.done = False
+        self._last_wall = -float("inf")
+        self._cond = threading.Condition()
+
+    def add(self, status: dict[str, Any], t_s: float, beliefs: Callable[[], dict[int, dict[str, Any]]] | None = None,
+            now: float | None = None) -> bool:
+        """Take one status (mission time `t_s`); a frame is kept at most every FRAME_WALL_S. True if kept."""
+        now = time.monotonic() if now is None else now
+        if now - self._last_wall < FRAME_WALL_S or (self.t and t_s <= self.t[-1]):
+            return False
+        self._last_wall = now
+        xy = world_xy(self.m, status)
+        seen = {c["robot"] for c in self.crashes}
+        said = beliefs() if beliefs is not None else {}
+        with self._cond:
+            if not self.t:
+                self.events.append({"t": round(t_s, 3), "kind": "handover", "label": "handover to the agents"})
+            self.t.append(round(float(t_s), 3))
+            for i, v in enumerate(status["vehicles"]):
+                for arr, val in ((self.x[i], xy[i, 0]), (self.y[i], xy[i, 1])):
+                    arr.append(round(float(val) * replay.CM) if np.isfinite(val) else None)
+                if v["crashed"] and i not in seen:
+                    self.crashes.append({"robot": i, "t": round(float(t_s), 3)})
+            live = [i for i, v in enumerate(status["vehicles"]) if not v["crashed"]]
+            leaders = sorted(i for i in live if said.get(i, {}).get("is_leader"))
+            if leaders and (not self.leader or self.leader[-1][1] != leaders[0]):
+                self.leader.append([round(float(t_s), 3), leaders[0]])
+            for i in range(len(self.suspected)):
+                self.suspected[i] = said.get(i, {}).get("suspected")
+            self._cond.notify_all()
+        return True
+
+    def finish(self, t_s: float | None = None, label: str = "mission over") -> None:
+        """The run is over: pages stop polling after their next answer."""
+        with self._cond:
+            if t_s is not None:
+                self.events.append({"t": round(t_s, 3), "kind": "mission end", "label": label})
+            self.done = True
+            self._cond.notify_all()
+
+    def delta(self, since: int, wait_s: float = 0.0) -> dict[str, Any]:
+        """Frames from index `since` on (waiting up to `wait_s` for one), the lists that change, and
+        `next`, the index to ask from next time; the first answer (since 0) carries the map too."""
+        with self._cond:
+            if wait_s > 0 and len(self.t) <= since and not self.done:
+                self._cond.wait(wait_s)
+            end = min(len(self.t), since + MAX_FRAMES_PER_ANSWER)
+            out: dict[str, Any] = {
+                "t": self.t[since:end], "x": [xs[since:end] for xs in self.x], "y": [ys[since:end] for ys in self.y],
+                "crashes": list(self.crashes), "leader": [list(p) for p in self.leader], "events": list(self.events),
+                "suspected": list(self.suspected), "next": end, "done": self.done and end == len(self.t),
+            }
+            if since == 0:
+                out["meta"] = dict(self.meta)
+            return out
+
+
+def _finite(v: float | None) -> float | None:
+    return float(v) if v is not None and np.isfinite(v) else None
+
+
+def _obstacles(m: Mission) -> list[dict[str, Any]]:
+    out: list[dict[str, Any]] = []
+    for ob in m.obstacles:
+        if isinstance(ob, Disc):
+            out.append({"kind": "disc", "c": [float(ob.center[0]), float(ob.center[1])], "r": float(ob.radius_m)})
+        elif isinstance(ob, ConvexPolygon):
+            out.append({"kind": "polygon", "v": [[float(x), float(y)] for x, y in ob.vertices]})
+    return out
+
+
+def page(feed: LiveFeed, feed_url: str) -> str:
+    """The live page: the replay block, empty, fed from `feed_url`."""
+    empty = {**feed.meta, "t": [], "x": [[] for _ in feed.meta["robots"]], "y": [[] for _ in feed.meta["robots"]],
+             "crashes": [], "collisions": [], "suspicions": [], "leader": [], "targets": None, "events": []}
+    title = f"{feed.m.name}: live"
+    return (f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>{title}</title>"
+            f"<style>{replay.style()}</style></head><body class='replay-page'>"
+            f"{replay.block(empty, live_url=feed_url, title=title)}<script>{replay.script()}</script></body></html>")
+
+
+class LiveView:
+    """The HTTP server of one run's live view (127.0.0.1, a free port, a token)."""
+
+    def __init__(self, mission: Mission, host: str = "127.0.0.1") -> None:
+        self.feed = LiveFeed(mission)
+        self.token = secrets.token_urlsafe(16)
+        view = self
+
+        class Handler(http.server.BaseHTTPRequestHandler):
+            def log_message(self, format: str, *args: Any) -> None:  # the base class names it `format`
+                return  # the run's own output stays the progress lines
+
+            def do_GET(self) -> None:
+                view._answer(self)
+
+        self.server = http.server.ThreadingHTTPServer((host, 0), Handler)
+        self.server.daemon_threads = True
+        self._thread = threading.Thread(target=self.server.serve_forever, name="live-view", daemon=True)
+
+    @property
+    def url(self) -> str:
+        """The page's address, token included (print it; nothing else grants access)."""
+        host, port = self.server.server_address[:2]
+        return f"http://{host}:{port}/?token={self.token}"
+
+    def start(self) -> LiveView:
+        """Serve in a background thread."""
+        self._thread.start()
+        return self
+
+    def observe(self, status: dict[str, Any], t_s: float,
+                beliefs: Callable[[], dict[int, dict[str, Any]]] | None = None) -> None:
+        """The runner's status hook: one status at mission time `t_s`."""
+        self.feed.add(status, t_s, beliefs)
+
+    def close(self) -> None:
+        """Tell pages the run is over, stop serving and free the port."""
+        self.feed.finish()
+        self.server.shutdown()
+        self.server.server_close()
+        self._thread.join(timeout=5)
+
+    def _answer(self, h: http.server.BaseHTTPRequestHandler) -> None:
+        url = urllib.parse.urlsplit(h.path)
+        q = urllib.parse.parse_qs(url.query)
+        if not secrets.compare_digest((q.get("token") or [""])[0], self.token):
+            self._send(h, 403, "text/plain", b"forbidden: the live view's URL carries its token\n")
+            return
+        if url.path == "/":
+            self._send(h, 200, "text/html; charset=utf-8",
+                       page(self.feed, f"/feed?token={self.token}").encode("utf-8"))
+        elif url.path == "/feed":
+            try:
+                since = max(0, int((q.get("since") or ["0"])[0]))
+            except ValueError:
+                self._send(h, 400, "text/plain", b"since: an integer frame index\n")
+                return
+            body = json.dumps(self.feed.delta(since, LONG_POLL_S), separators=(",", ":")).encode("utf-8")
+            self._send(h, 200, "application/json", body)
+        else:
+            self._send(h, 404, "text/plain", b"not found\n")
+
+    @staticmethod
+    def _send(h: http.server.BaseHTTPRequestHandler, code: int, kind: str, body: bytes) -> None:
+        try:
+            h.send_response(code)
+            h.send_header("Content-Type", kind)
+            h.send_header("Content-Length", str(len(body)))
+            h.send_header("Cache-Control", "no-store")
+            h.end_headers()
+            h.wfile.write(body)
+        except (BrokenPipeError, ConnectionResetError):
+            pass  # the page went away: nothing in the run depends on it

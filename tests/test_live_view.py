@@ -1,0 +1,88 @@
+"""The live view: frames from ground-truth statuses, a loopback server with a token, and a real page
+that updates while a real mission flies (`flock-mav run MISSION --live`)."""
+
+from __future__ import annotations
+
+import json
+import re
+import urllib.error
+import urllib.request
+from pathlib import Path
+
+import pytest
+from browser import dump_dom, text_of
+from mission_proc import RunProc, write_mission
+
+from flock_mav.mission.live_view import FRAME_WALL_S, LiveFeed, LiveView
+from flock_mav.mission.spec import load_mission
+
+
+def _status(t: float, crashed: int | None = None) -> dict:
+    return {"t_s": t, "vehicles": [{"index": i, "crashed": i == crashed, "north_m": t, "east_m": 0.0}
+                                   for i in range(3)]}
+
+
+@pytest.fixture
+def mission(tmp_path: Path):  # type: ignore[no-untyped-def]
+    return load_mission(write_mission(tmp_path, 6))
+
+
+def test_the_feed_keeps_frames_crashes_and_the_leader(mission) -> None:  # type: ignore[no-untyped-def]
+    feed = LiveFeed(mission)
+    beliefs = {0: {"is_leader": True, "suspected": 0}, 1: {"suspected": 1}}
+    assert feed.add(_status(0.5), 0.5, lambda: beliefs, now=0.0)
+    assert not feed.add(_status(0.6), 0.6, lambda: beliefs, now=FRAME_WALL_S / 2)  # too soon
+    assert feed.add(_status(1.0, crashed=2), 1.0, lambda: beliefs, now=FRAME_WALL_S)
+    d = feed.delta(0)
+    assert d["t"] == [0.5, 1.0] and d["meta"]["robots"] == [0, 1, 2] and d["next"] == 2
+    start = mission.vehicles.positions()
+    assert d["y"][1] == [round((start[1, 1] + 0.5) * 100), round((start[1, 1] + 1.0) * 100)]  # north is y
+    assert d["crashes"] == [{"robot": 2, "t": 1.0}] and d["leader"] == [[0.5, 0]]
+    assert d["suspected"] == [0, 1, None] and not d["done"]
+    later = feed.delta(2, wait_s=0.05)  # nothing new: an empty answer after the wait
+    assert later["t"] == [] and later["next"] == 2 and "meta" not in later
+    feed.finish()
+    assert feed.delta(2)["done"]
+
+
+def test_the_server_is_loopback_and_wants_its_token(mission) -> None:  # type: ignore[no-untyped-def]
+    view = LiveView(mission).start()
+    try:
+        assert re.fullmatch(r"http://127\.0\.0\.1:\d+/\?token=[\w-]{16,}", view.url)
+        page = urllib.request.urlopen(view.url, timeout=5).read().decode()
+        assert "data-live='/feed?token=" in page and "<script src" not in page
+        base = view.url.split("?")[0]
+        for bad in (base, base + "?token=wrong", base + "feed?since=0"):
+            with pytest.raises(urllib.error.HTTPError) as e:
+                urllib.request.urlopen(bad, timeout=5)
+            assert e.value.code == 403
+        feed = json.loads(urllib.request.urlopen(f"{base}feed?token={view.token}&since=0", timeout=5).read())
+        assert feed["t"] == [] and feed["meta"]["name"] == "slice"
+    finally:
+        view.close()
+    with pytest.raises(urllib.error.URLError):
+        urllib.request.urlopen(view.url, timeout=2)  # the port is free again
+
+
+@pytest.mark.slow
+def test_the_live_page_updates_while_a_mission_flies(tmp_path: Path) -> None:
+    run = RunProc(write_mission(tmp_path, 10, '[[faults]]\nkind = "crash"\nvehicle = 1\nat_s = 2\n'),
+                  tmp_path / "run", "--live")
+    try:
+        url = run.wait_line("live view: ").split("live view: ", 1)[1].strip()
+        run.wait_line("handover to the agents")
+        # the page long-polls the feed; virtual time stands still while a request is pending, so a 6 s
+        # budget spans several real answers of up to a second each
+        dom = dump_dom(url, tmp_path / "profile", budget_ms=6000)
+        state = json.loads(text_of(dom, "replay-state-0"))
+        assert state["updates"] >= 3, state
+        assert state["t_last"] > state["t_first"] and state["frames"] >= 3
+        assert [v["robot"] for v in state["vehicles"]] == [0, 1, 2]
+        # the page follows the newest frame: past the crash at mission t = 2 s, vehicle 1 is drawn crashed
+        assert state["t"] == state["t_last"] > 2.5 and state["crashed"] == [1]
+        assert run.wait(120) == 0, run.output()  # the page came and went: the run is unchanged
+        summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+        assert summary["ok"], summary["criteria"]
+        assert run.leftovers() == []
+    finally:
+        run.cleanup()
