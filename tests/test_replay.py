@@ -64,3 +64,20 @@ def test_stepping_to_the_crash_draws_the_crashed_vehicle_crashed(replay_page: Pa
 def test_play_advances_the_replay(replay_page: Path, tmp_path: Path) -> None:
     s = state_at(replay_page, tmp_path / "p", "t=0&play", budget_ms=3000)
     assert s["t"] > 1.0
+
+
+def test_an_engine_run_replays_the_same_way(tmp_path: Path) -> None:
+    trace = tmp_path / "ft.jsonl"
+    main(["lcm", "--algorithm", "ft", "--model", "async", "--k", "2", "--n", "5", "--steps", "600", "--crash",
+          "0@a=200", "--param", "model=async", "--param", "eps_r_m=0.2", "--trace", str(trace)])
+    page = tmp_path / "r.html"
+    assert main(["review", str(trace), "--replay", str(page), "--formation-samples", "40"]) == 0
+    doc = json.loads(re.search(r"<script type='application/json' class='replay-data'>(.*?)</script>",
+                               page.read_text()).group(1))
+    assert doc["time_unit"] == "engine" and doc["robots"] == [0, 1, 2, 3, 4]
+    (crash,) = doc["crashes"]
+    assert crash["robot"] == 0 and doc["suspicions"] and doc["leader"]
+    s = state_at(page, tmp_path / "p", f"t={crash['t'] + 0.5 * (doc['t'][-1] - crash['t'])}")
+    assert s["crashed"] == [0] and s["vehicles"][0]["style"] == "crashed"
+    assert sorted(s["vehicles"][0]["suspected_by"]) == [1, 2, 3, 4]  # every correct robot suspects it by then
+    assert sum(v["style"] == "leader" for v in s["vehicles"]) == 1

@@ -191,7 +191,7 @@ def block(doc: dict[str, Any], index: int = 0, live_url: str | None = None, titl
     n, t = len(doc["t"]), doc["t"]
     if live_url is None:
         step = (t[-1] - t[0]) / (n - 1) if n > 1 else 0.0
-        unit = " s" if doc["time_unit"] == "s" else ""
+        unit = " s" if doc["time_unit"] == "s" else " time units"
         caption = (f"{len(doc['robots'])} {'vehicles' if doc['time_unit'] == 's' else 'robots'}, {n} frames, "
                    f"one every {step:.3g}{unit}; replay data {size_text(len(data.encode()))}")
     else:

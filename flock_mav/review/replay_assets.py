@@ -124,9 +124,10 @@ SCRIPT = r"""
   };
 
   Replay.prototype.legend = function () {
-    var rows = [['&#9679;', '#1f77b4', 'vehicle (trail: last ' + Math.round(this.trailT) + (this.unit()) + ')'],
+    var who = this.d.time_unit === 's' ? 'vehicle' : 'robot';
+    var rows = [['&#9679;', '#1f77b4', who + ' (trail: last ' + Math.round(this.trailT) + (this.unit() || ' time units') + ')'],
                 ['&#10005;', CRASH, 'crashed'], ['&#9711;', LEADER, 'believed leader'],
-                ['&#9633;', '#555', 'formation target'], ['&#8212;', CRASH, 'suspects a crashed vehicle'],
+                ['&#9633;', '#555', 'formation target'], ['&#8212;', CRASH, 'suspects a crashed ' + who],
                 ['&#8212;', FALSE_SUSPICION, 'false suspicion']];
     if (this.d.range_m) { rows.push(['&#9711;', '#9aa3ae', 'sensing range ' + this.d.range_m + ' m']); }
     if ((this.d.obstacles || []).length) { rows.push(['&#9632;', '#9aa3ae', 'obstacle']); }
