@@ -66,6 +66,9 @@ _PROBE = """
     });
     document.body.setAttribute('data-viewport', window.innerWidth + 'x' + window.innerHeight);
   }
+  window.addEventListener('load', function () {  // how long the page took to load, by its own clock
+    document.body.setAttribute('data-load-ms', Math.round(window.performance.now()));
+  });
   window.addEventListener('load', mark);
   window.addEventListener('resize', mark);
 })();

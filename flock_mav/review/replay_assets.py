@@ -307,6 +307,7 @@ SCRIPT = r"""
     this.timeEl.textContent = 't = ' + this.fmt(t) + ' / ' + this.fmt(d.t[d.t.length - 1]);
     Array.prototype.forEach.call(this.eventsEl.children, function (li) { li.classList.toggle('past', +li.dataset.t <= t); });
     var crashedIds = vehicles.filter(function (v) { return v.style === 'crashed'; }).map(function (v) { return v.robot; });
+    if (!this.root.dataset.firstDrawMs) { this.root.dataset.firstDrawMs = Math.round(window.performance.now()); }
     this.root.dataset.t = t;
     this.root.dataset.frame = f;
     this.root.dataset.crashed = crashedIds.join(',');
