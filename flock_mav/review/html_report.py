@@ -42,7 +42,6 @@ h3 { font-size: 0.95em; margin: 0.2em 0 0.3em 0; color: #3b4656; }
 .plots { display: grid; grid-template-columns: 1fr 1fr; gap: 12px; align-items: start; }
 .card { background: #fff; border-radius: 6px; padding: 8px; box-shadow: 0 1px 3px rgba(0,0,0,.08); }
 .plots .card.tall { grid-row: span 2; }
-.plots .card.full { grid-column: 1 / -1; }
 .card img { width: 100%; display: block; }
 .wide { margin-top: 12px; }
 table { border-collapse: collapse; margin: 0.3em 0 1em 0; font-size: 0.86em; background: #fff; }
@@ -76,15 +75,15 @@ _PROBE = """
 
 _TALL = ("trajectories",)
 """Plots drawn tall: they span two rows of the picture grid."""
-_FULL = ("timeline",)
-"""Plots drawn across the whole width, after the others."""
+_OWN_BLOCK = ("timeline",)
+"""Plots shown in their own picture block (timeline_picture), not in the grid."""
 
-Picture = Callable[[Review, int], str | None]
-"""A block of the pictures section (the replay, the timelines) of the run with this index: HTML, or None
-when it does not apply."""
+Picture = Callable[[Review, int, dict[str, bytes]], str | None]
+"""A block of the pictures section (the replay, the timelines) for (the run, its index, its plots): HTML,
+or None when it does not apply."""
 
 
-def replay_picture(rv: Review, index: int) -> str | None:
+def replay_picture(rv: Review, index: int, images: dict[str, bytes]) -> str | None:
     """The embedded replay (None when the run has no positions to replay)."""
     if not rv.record.tracks:
         return None
@@ -95,19 +94,26 @@ TEXTS_SHOWN = 12
 """STATUSTEXT lines shown unfolded; more are folded."""
 
 
-def timeline_tables(rv: Review, index: int) -> str | None:
-    """Each vehicle's flight modes (mode, from, to, duration, as mavflightmodes lists them) and every
-    STATUSTEXT, from the timelines (None for runs without MAVLink heartbeats)."""
+def _img(key: str, data: bytes) -> str:
+    b64 = base64.b64encode(data).decode("ascii")
+    return f"<img alt='{_esc(key)}' src='data:image/png;base64,{b64}'>"
+
+
+def timeline_picture(rv: Review, index: int, images: dict[str, bytes]) -> str | None:
+    """The timeline plot, each vehicle's flight modes (mode, from, to, duration, as mavflightmodes lists
+    them) and every STATUSTEXT (None for runs without MAVLink heartbeats)."""
     tls = rv.record.timelines
     if not tls:
         return None
+    plot = (f"<div class='card' data-probe='plot-timeline'>{_img('timeline', images['timeline'])}</div>"
+            if "timeline" in images else "")
     rows_ = []
     for v in sorted(tls):
         tl = tls[v]
         for mode, a, b in tl.mode_spans():
             rows_.append(f"<tr data-sysid='{tl.sysid}' data-mode='{_esc(mode)}'><td>sysid {tl.sysid}</td>"
                          f"<td>{_esc(mode)}</td><td>{a:.2f}</td><td>{b:.2f}</td><td>{b - a:.2f} s</td></tr>")
-    modes = ("<details data-probe='modes'><summary>Flight modes per vehicle "
+    modes = (f"{plot}<details data-probe='modes'><summary>Flight modes per vehicle "
              f"({len(rows_)} stretches)</summary><table><tr><th>vehicle</th><th>mode</th><th>from (s)</th>"
              f"<th>to (s)</th><th>for</th></tr>{''.join(rows_)}</table></details>")
     texts = sorted((t, tl.sysid, sev, text) for tl in tls.values() for t, sev, text in tl.texts)
@@ -124,7 +130,7 @@ def timeline_tables(rv: Review, index: int) -> str | None:
             f"{len(texts)} messages</summary><table>{head}{body}</table></details>")
 
 
-PICTURES: tuple[Picture, ...] = (replay_picture, timeline_tables)
+PICTURES: tuple[Picture, ...] = (replay_picture, timeline_picture)
 """The picture blocks `flock-mav review --html` adds after the plots."""
 
 
@@ -145,24 +151,23 @@ def verdict_block(v: Verdict) -> str:
                        f"<div>{_esc(c.name.replace('_', ' '))}</div><div class='v'>{_esc(c.value)}</div>")
         out.append("</div>")
     elif v.ok is None:
-        out.append("<p class='sub'>No summary.json: these logs carry no mission criteria to judge them by.</p>")
+        out.append("<p class='sub'>No summary.json from the mission runner: no mission criteria to judge this run "
+                   "by; its figures follow.</p>")
     if v.notes:
         out.append("<p class='notes'>" + "<br>".join(_esc(n) for n in v.notes) + "</p>")
     out.append("</section>")
     return "\n".join(out)
 
 
-def _plots_block(images: dict[str, bytes]) -> str:
-    if not images:
+def _plots_block(images: dict[str, bytes], pictures: Sequence[Picture]) -> str:
+    """The grid of plots: the trajectories tall on the left, the time plots beside them."""
+    shown = {k: v for k, v in images.items() if not (k in _OWN_BLOCK and timeline_picture in pictures)}
+    if not shown:
         return ""
     out = ["<div class='plots' data-probe='plots'>"]
-    order = sorted(images, key=lambda k: (k in _FULL, k not in _TALL))
-    halves = len([k for k in images if k not in _FULL])
-    for key in order:
-        b64 = base64.b64encode(images[key]).decode("ascii")
-        tall = " tall" if key in _TALL and halves > 2 else " full" if key in _FULL else ""
-        out.append(f"<div class='card{tall}' data-probe='plot-{_esc(key)}'><img alt='{_esc(key)}' "
-                   f"src='data:image/png;base64,{b64}'></div>")
+    for key in sorted(shown, key=lambda k: k not in _TALL):
+        tall = " tall" if key in _TALL and len(shown) > 2 else ""
+        out.append(f"<div class='card{tall}' data-probe='plot-{_esc(key)}'>{_img(key, shown[key])}</div>")
     out.append("</div>")
     return "\n".join(out)
 
@@ -257,9 +262,9 @@ def report(reviews: Sequence[Review], pngs: Sequence[dict[str, bytes]], title: s
              "<body><main>"]
     for i, (rv, v, images) in enumerate(zip(reviews, verdicts, pngs, strict=True)):
         parts.append(verdict_block(v))
-        parts.append(_plots_block(images))
+        parts.append(_plots_block(images, pictures))
         for picture in pictures:
-            block = picture(rv, i)
+            block = picture(rv, i, images)
             if block:
                 parts.append(f"<div class='wide'>{block}</div>")
     per_run = [[r for r in rows(rv.metrics) if not _is_detail(r)] for rv in reviews]
