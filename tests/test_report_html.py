@@ -20,6 +20,9 @@ SUMMARY = {
     "mission": "dialect-slice", "ok": False,
     "criteria": {"completed": {"ok": True, "value": "ok"},
                  "no_collisions": {"ok": False, "value": 1},
+                 "formation": {"ok": True, "value": {"formed_at_mission_s": 4.32, "final_max_target_error_m": None,
+                                                     "reform_after_crash": [{"robot": 2, "t_crash": 3.0,
+                                                                             "reform_time": 1.5}]}},
                  "detection_within_bound": {"ok": True, "value": [{"robot": 2, "all_detect_after_s": 1.02,
                                                                    "worst_activations": 3}]}},
     "figures": {}, "handover_t_s": 0.5, "process_exits": [], "landed": [0, 1],
@@ -41,6 +44,7 @@ def test_the_report_opens_with_the_name_and_the_verdict(report_page: Path) -> No
     assert "dialect-slice" in head and ">FAIL<" in head
     assert "data-criterion='no_collisions' data-ok='False'" in head
     assert "data-criterion='completed' data-ok='True'" in head
+    assert "formed at mission 4.32 s, re-formed 1.5 s after the crash of 2" in head  # units after values
     # the figures come after the pictures; logs and links are folded
     assert text.index("data-probe='plots'") < text.index("data-probe='figures'")
     assert "<details data-probe='logs'><summary>Logs: 4 files, all complete" in text

@@ -54,6 +54,10 @@ _UNITS = {"_s": "s", "_m": "m", "_mps": "m/s"}
 
 
 def _field_text(key: str, v: Any) -> str:
+    if key == "reform_after_crash" and isinstance(v, list):
+        return "; ".join(f"re-formed {value_text(r.get('reform_time'))} s after the crash of {r.get('robot')}"
+                         if r.get("reform_time") is not None else f"not re-formed after the crash of {r.get('robot')}"
+                         for r in v if isinstance(r, dict))
     for suffix, unit in _UNITS.items():
         if key.endswith(suffix) and isinstance(v, int | float) and not isinstance(v, bool):
             return f"{key.removesuffix(suffix).replace('_', ' ')} {value_text(v)} {unit}"
@@ -79,7 +83,7 @@ def _subtitle(record: RunRecord) -> str:
         parts.append(f"{record.algorithm} ({record.model or '?'}, k = {record.k})" if record.k is not None
                      else record.algorithm)
     unit = " s" if record.time_unit == "s" else " engine time units"
-    parts.append(f"{record.end_t - record.start_t:.4g}{unit} of {record.source}")
+    parts.append(f"{record.end_t - record.start_t:.4g}{unit} ({record.source})")
     if record.crashes:
         su = " s" if record.time_unit == "s" else ""
         parts.append("crashes: " + ", ".join(f"{record.label(c.robot)} at {c.t:.4g}{su}" for c in record.crashes))
