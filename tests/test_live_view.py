@@ -66,8 +66,9 @@ def test_the_server_is_loopback_and_wants_its_token(mission) -> None:  # type: i
 
 @pytest.mark.slow
 def test_the_live_page_updates_while_a_mission_flies(tmp_path: Path) -> None:
+    # 10 s of mission at 2x: 5 s of flight for the browser to start and watch, on a loaded machine too
     run = RunProc(write_mission(tmp_path, 10, '[[faults]]\nkind = "crash"\nvehicle = 1\nat_s = 2\n'),
-                  tmp_path / "run", "--live")
+                  tmp_path / "run", "--live", "--speedup", "2")
     try:
         url = run.wait_line("live view: ").split("live view: ", 1)[1].strip()
         run.wait_line("handover to the agents")

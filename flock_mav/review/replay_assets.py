@@ -291,6 +291,11 @@ SCRIPT = r"""
         }
         ctx.fillStyle = crashed[i] ? CRASH : '#1d2430'; ctx.font = '11px sans-serif';
         ctx.fillText(String(rr), v[0] + 9, v[1] - 7);
+        var count = d.suspected ? d.suspected[i] : null;  // live: how many the agent suspects (its status line)
+        if (count && !crashed[i]) {
+          ctx.fillStyle = FALSE_SUSPICION; ctx.font = 'bold 10px sans-serif'; ctx.fillText('suspects ' + count, v[0] + 9, v[1] + 12);
+        }
+        if (d.suspected) { info.suspects_count = d.suspected[i]; }
       }
       vehicles.push(info);
     }
@@ -325,11 +330,13 @@ SCRIPT = r"""
       if (u.meta) { Object.keys(u.meta).forEach(function (k) { d[k] = u.meta[k]; }); if (!d.x.length) { d.x = d.robots.map(function () { return []; }); d.y = d.robots.map(function () { return []; }); } }
       (u.t || []).forEach(function (t) { d.t.push(t); });
       (u.x || []).forEach(function (xs, i) { Array.prototype.push.apply(d.x[i], xs); Array.prototype.push.apply(d.y[i], u.y[i]); });
-      ['crashes', 'leader', 'suspicions', 'events', 'collisions'].forEach(function (k) { if (u[k]) { d[k] = u[k]; } });
+      ['crashes', 'leader', 'suspicions', 'events', 'collisions', 'suspected'].forEach(function (k) { if (u[k]) { d[k] = u[k]; } });
       self.done = !!u.done;
       if (grew) { self.updates++; }
       if (grew || u.meta) { self.prepare(); if (u.meta) { self.legend(); } }
       if (self.n()) { self.draw(self.follow ? self.n() - 1 : self.frame); }
+      else { self.timeEl.textContent = u.done ? 'the run ended before the handover' : 'waiting for the handover ...'; }
+      if (u.done) { self.timeEl.textContent += '  (run over)'; }
       if (!u.done) { self.poll(u.next); }
     }).catch(function () { window.setTimeout(function () { self.poll(since); }, 1000); });
   };
