@@ -178,6 +178,14 @@ def _is_detail(row: Row) -> bool:
     return sec.startswith("link ") or (sec == "run" and name.startswith(("log ", "note ")))
 
 
+def _short_source(row: Row, rv: Review) -> Row:
+    """The source row names the kind and the number of files (the files are listed in the folded logs)."""
+    sec, name, _ = row
+    if (sec, name) != ("run", "source") or len(rv.record.paths) <= 2:
+        return row
+    return sec, name, f"{rv.record.source}: {len(rv.record.paths)} files (listed under Logs)"
+
+
 def _table(per_run: Sequence[list[Row]], titles: Sequence[str]) -> str:
     keys: list[tuple[str, str]] = []
     vals = []
@@ -267,7 +275,7 @@ def report(reviews: Sequence[Review], pngs: Sequence[dict[str, bytes]], title: s
             block = picture(rv, i, images)
             if block:
                 parts.append(f"<div class='wide'>{block}</div>")
-    per_run = [[r for r in rows(rv.metrics) if not _is_detail(r)] for rv in reviews]
+    per_run = [[_short_source(r, rv) for r in rows(rv.metrics) if not _is_detail(r)] for rv in reviews]
     parts.append("<h2 data-probe='figures'>Figures</h2>")
     parts.append(_table(per_run, [v.name for v in verdicts]))
     for rv, v in zip(reviews, verdicts, strict=True):

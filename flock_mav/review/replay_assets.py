@@ -125,10 +125,15 @@ SCRIPT = r"""
 
   Replay.prototype.legend = function () {
     var who = this.d.time_unit === 's' ? 'vehicle' : 'robot';
+    var d = this.d, live = !!this.root.dataset.live;  // only what this run has (live: what it may get)
     var rows = [['&#9679;', '#1f77b4', who + ' (trail: last ' + Math.round(this.trailT) + (this.unit() || ' time units') + ')'],
-                ['&#10005;', CRASH, 'crashed'], ['&#9711;', LEADER, 'believed leader'],
-                ['&#9633;', '#555', 'formation target'], ['&#8212;', CRASH, 'suspects a crashed ' + who],
-                ['&#8212;', FALSE_SUSPICION, 'false suspicion']];
+                ['&#10005;', CRASH, 'crashed']];
+    if (live || (d.leader || []).length) { rows.push(['&#9711;', LEADER, 'believed leader']); }
+    if (d.targets) { rows.push(['&#9633;', '#555', 'formation target']); }
+    if ((d.suspicions || []).length) {
+      rows.push(['&#8212;', CRASH, 'suspects a crashed ' + who], ['&#8212;', FALSE_SUSPICION, 'false suspicion']);
+    }
+    if (live) { rows.push(['', FALSE_SUSPICION, 'suspects N: how many the agent suspects']); }
     if (this.d.range_m) { rows.push(['&#9711;', '#9aa3ae', 'sensing range ' + this.d.range_m + ' m']); }
     if ((this.d.obstacles || []).length) { rows.push(['&#9632;', '#9aa3ae', 'obstacle']); }
     if ((this.d.path || []).length) { rows.push(['&#8943;', '#666', 'leader path']); }
