@@ -39,7 +39,7 @@ EVENT_STYLE = {"takeoff": ("tab:blue", ":"), "handover": ("tab:green", "-."), "c
 """How each mission event kind is drawn on time plots: colour, line style."""
 
 
-def _crash_lines(ax, review: Review, labels: bool = True) -> None:  # type: ignore[no-untyped-def]
+def _event_lines(ax, review: Review, labels: bool = True) -> None:  # type: ignore[no-untyped-def]
     """Memory-corruption windows and every mission event as a vertical line (labelled at the top)."""
     for k, w in enumerate(review.record.corruptions):
         ax.axvspan(w.start_t, w.end_t, color="tab:purple", alpha=0.12, zorder=0,
@@ -121,7 +121,7 @@ def formation_error(review: Review) -> Figure | None:
         ax.axhline(float(s["xi_m"]), color="k", lw=0.8, ls=":", label=f"xi = {s['xi_m']:g} m")
     if s.get("eps_r_m") is not None:
         ax.axhline(float(s["eps_r_m"]), color="tab:green", lw=0.8, ls=":", label=f"eps_r = {s['eps_r_m']:g} m")
-    _crash_lines(ax, review)
+    _event_lines(ax, review)
     finite = np.concatenate([v[np.isfinite(v)] for v in (s["d_opt"], s["d_rank"]) if np.isfinite(v).any()] or
                             [np.ones(1)])
     if finite.size and finite.min() > 0 and finite.max() / max(finite.min(), 1e-12) > 100:
@@ -160,7 +160,7 @@ def detection_timeline(review: Review) -> Figure | None:
     for d in s.get("detections", []):
         if d.t_detect is not None and d.observer in observers:
             ax.scatter(d.t_detect, observers.index(d.observer), marker="|", s=120, color="k", zorder=3)
-    _crash_lines(ax, review)
+    _event_lines(ax, review)
     ax.set_yticks(range(len(observers)), [str(o) for o in observers], fontsize=7)
     ax.set_ylim(-0.6, len(observers) - 0.4)
     ax.set_xlim(rec.start_t, max(rec.end_t, rec.start_t + 1e-9))
@@ -186,7 +186,7 @@ def separation(review: Review) -> Figure | None:
     thr = (review.metrics.get("safety") or {}).get("contact_threshold_m")
     if thr:
         ax.axhline(thr, color="tab:red", lw=0.8, ls=":", label=f"contact {thr:g} m")
-    _crash_lines(ax, review)
+    _event_lines(ax, review)
     ax.set_xlabel(f"t ({_unit(review)})")
     ax.set_ylabel("metres")
     ax.set_title("minimum separation", fontsize=10)
@@ -206,7 +206,7 @@ def timeline(review: Review) -> Figure | None:
         return None
     vids = sorted(tls)
     has_batt = any(len(tl.battery_t) for tl in tls.values())
-    heights = [max(1.4, 0.42 * len(vids) + 0.6), 2.0] + ([1.5] if has_batt else [])
+    heights = [min(12.0, max(1.4, 0.42 * len(vids) + 0.6)), 2.0] + ([1.5] if has_batt else [])
     fig = _figure(13.0, sum(heights) + 0.9)
     axes = fig.subplots(len(heights), 1, sharex=True, gridspec_kw={"height_ratios": heights})
     ax = axes[0]
@@ -232,11 +232,11 @@ def timeline(review: Review) -> Figure | None:
         for t, sev, _ in tl.texts:
             color = "tab:red" if sev <= SEVERE else "tab:orange" if sev == SEVERE + 1 else "0.5"
             ax.plot([t], [row + 0.38], marker="v", ms=5, color=color, ls="none")
-    ax.set_yticks(range(len(vids)), [f"sysid {tls[v].sysid}" for v in vids], fontsize=7)
+    ax.set_yticks(range(len(vids)), [f"sysid {tls[v].sysid}" for v in vids], fontsize=7 if len(vids) <= 30 else 4)
     ax.set_ylim(-0.6, len(vids) - 0.4)
     ax.invert_yaxis()
     ax.set_title("flight mode per vehicle (black bar: armed; v: STATUSTEXT, red error, orange warning)", fontsize=9)
-    _crash_lines(ax, review)
+    _event_lines(ax, review)
     ax = axes[1]
     many = len(vids) > 10
     for v in vids:
@@ -246,7 +246,7 @@ def timeline(review: Review) -> Figure | None:
     ax.set_ylabel("altitude (m)", fontsize=8)
     if not many and any(len(tls[v].altitude_t) for v in vids):
         ax.legend(fontsize=6, loc="upper right", ncol=min(len(vids), 8))
-    _crash_lines(ax, review, labels=False)
+    _event_lines(ax, review, labels=False)
     if has_batt:
         ax = axes[2]
         for v in vids:
@@ -255,7 +255,7 @@ def timeline(review: Review) -> Figure | None:
                 ax.plot(tl.battery_t, tl.battery_pct, lw=0.9)
         ax.set_ylabel("battery (%)", fontsize=8)
         ax.set_ylim(-3, 103)
-        _crash_lines(ax, review, labels=False)
+        _event_lines(ax, review, labels=False)
     axes[-1].set_xlabel(f"t ({_unit(review)})")
     for a in axes:
         a.tick_params(labelsize=7)
