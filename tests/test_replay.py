@@ -81,3 +81,10 @@ def test_an_engine_run_replays_the_same_way(tmp_path: Path) -> None:
     assert s["crashed"] == [0] and s["vehicles"][0]["style"] == "crashed"
     assert sorted(s["vehicles"][0]["suspected_by"]) == [1, 2, 3, 4]  # every correct robot suspects it by then
     assert sum(v["style"] == "leader" for v in s["vehicles"]) == 1
+
+
+def test_the_data_cannot_end_its_script_element() -> None:
+    from flock_mav.review.replay import data_json
+
+    text = data_json({"labels": ["</script><!--<script>"]})
+    assert "<" not in text and json.loads(text) == {"labels": ["</script><!--<script>"]}

@@ -172,8 +172,8 @@ def script() -> str:
 
 
 def data_json(doc: dict[str, Any]) -> str:
-    """The document as compact JSON, safe inside a <script> element."""
-    return json.dumps(doc, separators=(",", ":"), allow_nan=False).replace("</", "<\\/")
+    """The document as compact JSON, safe inside a <script> element (every "<" escaped as JSON allows)."""
+    return json.dumps(doc, separators=(",", ":"), allow_nan=False).replace("<", "\\u003c")
 
 
 def size_text(n_bytes: int) -> str:
