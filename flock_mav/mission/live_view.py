@@ -1,7 +1,7 @@
 """`flock-mav run MISSION --live`: the replay view served on 127.0.0.1 while the mission flies.
 
 `LiveFeed` (no I/O) turns the simulator's status (ground truth, as the runner polls it) and the
-agents' latest beliefs into replay frames: positions in the thesis frame about the mission origin
+agents' latest beliefs into replay frames on the mission's clock (0 at the handover): positions in the thesis frame about the mission origin
 (flock_mav.mission.live), crashes, the believed leader, mission events. `LiveView` serves it: a
 ThreadingHTTPServer on 127.0.0.1 at a free port, a random token in the printed URL (every request
 without it is refused with 403), the page at `/` and the frames at `/feed?since=N` (long polling:
@@ -70,7 +70,7 @@ class LiveFeed:
         said = beliefs() if beliefs is not None else {}
         with self._cond:
             if not self.t:
-                self.events.append({"t": round(t_s, 3), "kind": "handover", "label": "handover to the agents"})
+                self.events.append({"t": 0.0, "kind": "handover", "label": "handover to the agents"})
             self.t.append(round(float(t_s), 3))
             for i, v in enumerate(status["vehicles"]):
                 for arr, val in ((self.x[i], xy[i, 0]), (self.y[i], xy[i, 1])):
