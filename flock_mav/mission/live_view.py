@@ -1,8 +1,9 @@
 """`flock-mav run MISSION --live`: the replay view served on 127.0.0.1 while the mission flies.
 
 `LiveFeed` (no I/O) turns the simulator's status (ground truth, as the runner polls it) and the
-agents' latest beliefs into replay frames on the mission's clock (0 at the handover): positions in the thesis frame about the mission origin
-(flock_mav.mission.live), crashes, the believed leader, mission events. `LiveView` serves it: a
+agents' latest beliefs into replay frames on the mission's clock (0 at the handover): positions in
+the thesis frame about the mission origin (flock_mav.mission.live), crashes, the believed leader,
+each agent's number of suspects, mission events. `LiveView` serves it: a
 ThreadingHTTPServer on 127.0.0.1 at a free port, a random token in the printed URL (every request
 without it is refused with 403), the page at `/` and the frames at `/feed?since=N` (long polling:
 the answer waits up to LONG_POLL_S for a new frame). The server only reads the feed; a page that
