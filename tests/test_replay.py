@@ -88,3 +88,12 @@ def test_the_data_cannot_end_its_script_element() -> None:
 
     text = data_json({"labels": ["</script><!--<script>"]})
     assert "<" not in text and json.loads(text) == {"labels": ["</script><!--<script>"]}
+
+
+def test_obstacles_are_drawn_from_the_runs_own_shapes() -> None:
+    from flock_mav.obstacles import ConvexPolygon, Disc
+    from flock_mav.review.replay import obstacles_doc
+
+    doc = obstacles_doc([Disc((40.0, 8.0), 7.5), ConvexPolygon(((0.0, 0.0), (2.0, 0.0), (1.0, 2.0)))])
+    assert doc == [{"kind": "disc", "c": [40.0, 8.0], "r": 7.5},
+                   {"kind": "polygon", "v": [[0.0, 0.0], [2.0, 0.0], [1.0, 2.0]]}]

@@ -25,7 +25,6 @@ import numpy as np
 
 from flock_mav.mission.live import world_xy
 from flock_mav.mission.spec import Mission
-from flock_mav.obstacles import ConvexPolygon, Disc
 from flock_mav.review import replay
 
 FRAME_WALL_S = 0.2
@@ -44,7 +43,7 @@ class LiveFeed:
         self.meta: dict[str, Any] = {
             "format": replay.REPLAY_FORMAT, "version": replay.REPLAY_VERSION, "time_unit": "s",
             "robots": list(range(n)), "labels": [f"vehicle {i} (sysid {i + 1})" for i in range(n)],
-            "scale": replay.CM, "obstacles": _obstacles(mission),
+            "scale": replay.CM, "obstacles": replay.obstacles_doc(mission.obstacles),
             "path": [[float(x), float(y)] for x, y in mission.leader.waypoints],
             "range_m": _finite(mission.sensing.range_m), "name": mission.name,
         }
@@ -114,16 +113,6 @@ class LiveFeed:
 
 def _finite(v: float | None) -> float | None:
     return float(v) if v is not None and np.isfinite(v) else None
-
-
-def _obstacles(m: Mission) -> list[dict[str, Any]]:
-    out: list[dict[str, Any]] = []
-    for ob in m.obstacles:
-        if isinstance(ob, Disc):
-            out.append({"kind": "disc", "c": [float(ob.center[0]), float(ob.center[1])], "r": float(ob.radius_m)})
-        elif isinstance(ob, ConvexPolygon):
-            out.append({"kind": "polygon", "v": [[float(x), float(y)] for x, y in ob.vertices]})
-    return out
 
 
 def page(feed: LiveFeed, feed_url: str) -> str:

@@ -18,11 +18,12 @@ import html
 import json
 import math
 from collections import Counter
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
-from flock_mav.obstacles import ConvexPolygon, Disc
+from flock_mav.obstacles import ConvexPolygon, Disc, Obstacle
 from flock_mav.review import replay_assets
 from flock_mav.review.analyze import Review
 from flock_mav.review.events import mission_events
@@ -51,9 +52,10 @@ def _ints(a: np.ndarray) -> list[int | None]:
     return [None if not math.isfinite(v) else round(v * CM) for v in a.tolist()]
 
 
-def _obstacles(record: RunRecord) -> list[dict[str, Any]]:
+def obstacles_doc(obstacles: Sequence[Obstacle]) -> list[dict[str, Any]]:
+    """Obstacles as the replay draws them (thesis frame, metres): discs {c, r}, polygons {v}."""
     out: list[dict[str, Any]] = []
-    for ob in record.obstacles:
+    for ob in obstacles:
         if isinstance(ob, Disc):
             out.append({"kind": "disc", "c": [float(ob.center[0]), float(ob.center[1])], "r": float(ob.radius_m)})
         elif isinstance(ob, ConvexPolygon):
@@ -153,7 +155,7 @@ def replay_data(review: Review, events: list[dict[str, Any]] | None = None,
         "suspicions": _suspicions(review, rec.end_t),
         "leader": _leader_series(rec, times),
         "targets": _targets(rec, times),
-        "obstacles": _obstacles(rec),
+        "obstacles": obstacles_doc(rec.obstacles),
         "path": [[float(x), float(y)] for x, y in rec.path],
         "range_m": sensing_range(rec),
         "events": [e for e in (mission_events(review) if events is None else events) if e["kind"] != "crash"],
