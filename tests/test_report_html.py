@@ -49,7 +49,8 @@ def test_the_report_opens_with_the_name_and_the_verdict(report_page: Path) -> No
     assert text.index("data-probe='plots'") < text.index("data-probe='figures'")
     assert "<details data-probe='logs'><summary>Logs: 4 files, all complete" in text
     assert "<details data-probe='links'><summary>Link health: 3 links" in text
-    assert "log 1" not in text.split("data-probe='figures'")[1].split("<details")[0]
+    figures = text.split("data-probe='figures'")[1].split("<details")[0]
+    assert "log 1" not in figures and "<td>collisions reported by the log</td><td>1</td>" in figures
 
 
 def test_verdict_and_plots_are_on_the_first_screen(report_page: Path, tmp_path: Path) -> None:
@@ -84,3 +85,6 @@ def test_a_foreign_log_leaves_out_what_does_not_apply(tmp_path: Path) -> None:
     assert "plane.tlog" in text and "no criteria" in text
     assert "data-probe='mission'" not in text and "No mission file" not in text
     assert "telemetry perception" not in text and "failure detection" not in text
+    # another tool's log has no crash or collision events: no "none" or "0" claimed for them
+    assert "collisions reported by the log" not in text and "<td>crashes</td>" not in text
+    assert "min separation" in text  # what its positions do tell

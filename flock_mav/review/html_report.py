@@ -178,6 +178,18 @@ def _is_detail(row: Row) -> bool:
     return sec.startswith("link ") or (sec == "run" and name.startswith(("log ", "note ")))
 
 
+_TRUTH_ONLY = (("run", "crashes"), ("safety", "collisions reported by the log"))
+"""Rows only a log with the simulator's ground truth (or an engine trace) can fill: another tool's log
+has no crash or collision events, so "none" and "0" would claim what it cannot know."""
+
+
+def _applies(row: Row, rv: Review) -> bool:
+    """False for rows that do not apply to this run's logs (left out of the report, not shown empty)."""
+    rec = rv.record
+    has_truth = rec.source == "engine trace" or rec.sim_epoch_s is not None or bool(rec.crashes or rec.collisions)
+    return has_truth or (row[0], row[1]) not in _TRUTH_ONLY
+
+
 def _short_source(row: Row, rv: Review) -> Row:
     """The source row names the kind and the number of files (the files are listed in the folded logs)."""
     sec, name, _ = row
@@ -275,7 +287,8 @@ def report(reviews: Sequence[Review], pngs: Sequence[dict[str, bytes]], title: s
             block = picture(rv, i, images)
             if block:
                 parts.append(f"<div class='wide'>{block}</div>")
-    per_run = [[_short_source(r, rv) for r in rows(rv.metrics) if not _is_detail(r)] for rv in reviews]
+    per_run = [[_short_source(r, rv) for r in rows(rv.metrics) if not _is_detail(r) and _applies(r, rv)]
+               for rv in reviews]
     parts.append("<h2 data-probe='figures'>Figures</h2>")
     parts.append(_table(per_run, [v.name for v in verdicts]))
     for rv, v in zip(reviews, verdicts, strict=True):
