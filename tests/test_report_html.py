@@ -88,3 +88,11 @@ def test_a_foreign_log_leaves_out_what_does_not_apply(tmp_path: Path) -> None:
     # another tool's log has no crash or collision events: no "none" or "0" claimed for them
     assert "collisions reported by the log" not in text and "<td>crashes</td>" not in text
     assert "min separation" in text  # what its positions do tell
+
+
+def test_browser_tests_skip_saying_why_without_chromium(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    import browser
+
+    monkeypatch.setenv("PATH", str(tmp_path))  # a PATH with no chromium on it
+    with pytest.raises(pytest.skip.Exception, match="no chromium on PATH"):
+        browser.dump_dom("about:blank", tmp_path / "p")
