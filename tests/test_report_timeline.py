@@ -89,3 +89,13 @@ def test_the_report_shows_the_timelines_of_a_foreign_log(foreign: Path, tmp_path
     assert "STATUSTEXT: 3 messages" in text and "EKF3 IMU0 is using GPS" in text and "WARNING" in text
     # blocks that do not apply to a foreign log are left out
     assert "data-probe='mission'" not in text and "failure detection" not in text
+
+
+def test_mode_names_follow_the_autopilot_and_the_vehicle_type() -> None:
+    from flock_mav.review.timeline import mode_text
+
+    assert mode_text(3, 2, 217, 4) == "GUIDED"  # ArduCopter
+    assert mode_text(3, 1, 217, 15) == "GUIDED" and mode_text(3, 20, 217, 19) == "QLOITER"  # Plane, QuadPlane
+    assert mode_text(3, 12, 217, 2) == "ALT_HOLD"  # ArduSub
+    assert mode_text(12, 2, 157, 0x04040000) == "MISSION" and mode_text(12, 2, 157, 0x00030000) == "POSCTL"  # PX4
+    assert mode_text(3, 2, 217, 99) == "MODE(99)"
