@@ -97,3 +97,18 @@ def test_obstacles_are_drawn_from_the_runs_own_shapes() -> None:
     doc = obstacles_doc([Disc((40.0, 8.0), 7.5), ConvexPolygon(((0.0, 0.0), (2.0, 0.0), (1.0, 2.0)))])
     assert doc == [{"kind": "disc", "c": [40.0, 8.0], "r": 7.5},
                    {"kind": "polygon", "v": [[0.0, 0.0], [2.0, 0.0], [1.0, 2.0]]}]
+
+
+def test_large_swarms_get_fewer_frames() -> None:
+    import numpy as np
+
+    from flock_mav.review.record import RunRecord
+    from flock_mav.review.replay import MAX_FRAMES, MAX_POSITIONS, frame_times
+
+    def rec(n: int) -> RunRecord:
+        return RunRecord(source="tlog", paths=[], time_unit="s", robots=list(range(n)), tracks={}, end_t=600.0)
+
+    assert len(frame_times(rec(20))) == MAX_FRAMES
+    big = frame_times(rec(100))
+    assert len(big) == MAX_POSITIONS // 100 and big[0] == 0.0 and big[-1] == 600.0
+    assert np.allclose(np.diff(big), 600.0 / (len(big) - 1))

@@ -6,10 +6,11 @@ false suspicion), the believed leader (a gold ring), formation targets (hollow s
 the leader path and the sensing range; play, pause, speed and a time slider. The same page, fed
 frame by frame, is the live view (flock_mav/mission/live_view.py).
 
-The data is decimated to at most MAX_FRAMES evenly spaced frames (positions in centimetres), and the
-block states its own size. The page exposes what it drew at the current time in a JSON element
-(`.replay-state`) and in data attributes, so a browser test can check what a reader sees; the URL
-fragment `#t=SECONDS` seeks there on load, `#play` starts playing.
+The data is decimated to at most MAX_FRAMES evenly spaced frames, fewer for large swarms
+(MAX_POSITIONS), positions in centimetres, and the block states its own size. The page exposes what
+it drew at the current time in a JSON element (`.replay-state`) and in data attributes, so a browser
+test can check what a reader sees; the URL fragment `#t=SECONDS` seeks there on load, `#play` starts
+playing.
 """
 
 from __future__ import annotations
@@ -33,6 +34,9 @@ REPLAY_FORMAT = "flock-mav-replay"
 REPLAY_VERSION = 1
 MAX_FRAMES = 1500
 """Frames kept at most (a 10-minute run: one frame every 0.4 s)."""
+MAX_POSITIONS = 40_000
+"""Frames x robots at most: a large swarm gets fewer frames (100 vehicles: 400), so the page stays small."""
+MIN_FRAMES = 200
 MIN_STEP = 0.05
 """Never finer than this (time units) between frames."""
 CM = 100.0
@@ -40,11 +44,13 @@ CM = 100.0
 
 
 def frame_times(record: RunRecord, max_frames: int = MAX_FRAMES) -> np.ndarray:
-    """Evenly spaced frame times over the run, at most `max_frames`, no closer than MIN_STEP."""
+    """Evenly spaced frame times over the run: at most `max_frames` and MAX_POSITIONS / robots (never
+    fewer than MIN_FRAMES), no closer than MIN_STEP."""
     span = record.end_t - record.start_t
     if not span > 0:
         return np.array([record.start_t])
-    n = int(min(max_frames, max(2, math.floor(span / MIN_STEP) + 1)))
+    budget = max(MIN_FRAMES, MAX_POSITIONS // max(1, len(record.robots)))
+    n = int(min(max_frames, budget, max(2, math.floor(span / MIN_STEP) + 1)))
     return np.linspace(record.start_t, record.end_t, n)
 
 
