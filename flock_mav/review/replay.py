@@ -82,12 +82,10 @@ def sensing_range(record: RunRecord) -> float | None:
 def _leader_series(record: RunRecord, times: np.ndarray) -> list[list[float]]:
     """[t, robot] where the believed leader changes: at each frame, the leader most correct robots'
     latest beliefs name (ties to the smaller id), as review's formation figure picks it."""
-    per: dict[int, tuple[np.ndarray, list[int | None]]] = {}
-    acts = sorted((a for a in record.activations if a.leader is not None), key=lambda a: a.t_report)
-    for r in record.robots:
-        mine = [a for a in acts if a.robot == r]
-        if mine:
-            per[r] = (np.array([a.t_report for a in mine]), [a.leader for a in mine])
+    by_robot: dict[int, list[Any]] = {}
+    for a in sorted((a for a in record.activations if a.leader is not None), key=lambda a: a.t_report):
+        by_robot.setdefault(a.robot, []).append(a)
+    per = {r: (np.array([a.t_report for a in mine]), [a.leader for a in mine]) for r, mine in by_robot.items()}
     if not per:
         return []
     crash = record.crash_times
