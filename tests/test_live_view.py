@@ -13,8 +13,13 @@ import pytest
 from browser import dump_dom, text_of
 from mission_proc import RunProc, write_mission
 
-from flock_mav.mission.live_view import FRAME_WALL_S, LiveFeed, LiveView
+from flock_mav.mission.live_view import FRAME_WALL_S, OPEN_END, LiveFeed, LiveView, latest_suspected
 from flock_mav.mission.spec import load_mission
+from flock_mav.protocol import codec
+from flock_mav.protocol.identity import AGENT_COMPID
+from flock_mav.protocol.tlog import TlogWriter
+
+T0_US = 1_700_000_000_000_000
 
 
 def _status(t: float, crashed: int | None = None) -> dict:
@@ -43,6 +48,52 @@ def test_the_feed_keeps_frames_crashes_and_the_leader(mission) -> None:  # type:
     assert later["t"] == [] and later["next"] == 2 and "meta" not in later
     feed.finish()
     assert feed.delta(2)["done"]
+
+
+def _companion(path: Path, beliefs: list[list[tuple[float, float]]]) -> Path:
+    """A companion-link tlog as an agent writes it: one FLOCK_AGENT_BELIEF per activation and its
+    FLOCK_AGENT_SUSPECTED (north, east in the agent's LOCAL_NED), telemetry-sized padding between."""
+    w = TlogWriter(path)
+    agent = codec.Channel(1, AGENT_COMPID)
+    for sid, sus in enumerate(beliefs, start=1):
+        us = T0_US + sid * 200_000
+        for k in range(30):  # other traffic on the link
+            w.add(us + k, agent.pack("FLOCK_AGENT_BELIEF", snapshot_id=10_000 + k, suspected_count=1, flags=0))
+        w.add(us + 100, agent.pack("FLOCK_AGENT_BELIEF", snapshot_id=sid, activation_count=sid,
+                                   suspected_count=len(sus), flags=0))
+        if sus:
+            xs, ys = [0.0] * 20, [0.0] * 20
+            for j, (n, e) in enumerate(sus):
+                xs[j], ys[j] = n, e
+            w.add(us + 200, agent.pack("FLOCK_AGENT_SUSPECTED", snapshot_id=sid, x=xs, y=ys, part_index=0,
+                                       part_count=1, count=len(sus)))
+    w.close()
+    return path
+
+
+def test_whom_an_agent_suspects_comes_from_the_end_of_its_companion_log(tmp_path: Path) -> None:
+    log = _companion(tmp_path / "vehicle000-companion.tlog", [[], [(5.0, -2.0)], [(5.0, -2.0), (1.0, 1.0)]])
+    assert latest_suspected(log).tolist() == [[5.0, -2.0], [1.0, 1.0]]
+    assert latest_suspected(log, tail_bytes=1500).tolist() == [[5.0, -2.0], [1.0, 1.0]]  # starts mid-record
+    assert latest_suspected(tmp_path / "missing.tlog") is None
+    cleared = _companion(tmp_path / "c.tlog", [[(5.0, -2.0)], []])
+    assert latest_suspected(cleared).shape == (0, 2)
+
+
+def test_the_feed_draws_suspicions_from_the_links(mission, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    start = mission.vehicles.positions()
+    links = tmp_path / "links"
+    links.mkdir()
+    rel = start[2] - start[0]  # vehicle 2 (crashed, at its start) in vehicle 0's frame: north, east
+    _companion(links / "vehicle000-companion.tlog", [[(rel[1], rel[0])]])
+    feed = LiveFeed(mission)
+    still = {"t_s": 1.0, "vehicles": [{"index": i, "crashed": i == 2, "north_m": 0.0, "east_m": 0.0}
+                                      for i in range(3)]}
+    assert feed.add(still, 1.0, now=0.0, links=links)
+    assert feed.delta(0)["suspicions"] == [[0, 2, 1.0, OPEN_END]]
+    _companion(links / "vehicle000-companion.tlog", [[]])  # it suspects no one any more
+    assert feed.add({**still, "t_s": 2.0}, 2.0, now=1.0, links=links)
+    assert feed.delta(0)["suspicions"] == [[0, 2, 1.0, 2.0]]
 
 
 def test_the_server_is_loopback_and_wants_its_token(mission) -> None:  # type: ignore[no-untyped-def]

@@ -6,8 +6,10 @@ the thesis frame about the mission origin (flock_mav.mission.live), crashes, the
 each agent's number of suspects, mission events. `LiveView` serves it: a
 ThreadingHTTPServer on 127.0.0.1 at a free port, a random token in the printed URL (every request
 without it is refused with 403), the page at `/` and the frames at `/feed?since=N` (long polling:
-the answer waits up to LONG_POLL_S for a new frame). The server only reads the feed; a page that
-is closed, slow or never opened changes nothing in the run.
+the answer waits up to LONG_POLL_S for a new frame). Whom each agent suspects comes from the end of
+its companion-link tlog (`latest_suspected`). The runner's loop only hands over each status; frames
+are built in the view's own thread, and the server only reads the feed: a page that is closed, slow
+or never opened changes nothing in the run.
 """
 
 from __future__ import annotations
@@ -19,19 +21,70 @@ import threading
 import time
 import urllib.parse
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from flock_mav.mission.live import world_xy
+from flock_mav.mission.runner import LINKS_DIR
 from flock_mav.mission.spec import Mission
+from flock_mav.mission.world import start_positions
+from flock_mav.protocol.frames import ned_to_thesis
 from flock_mav.review import replay
+from flock_mav.review.mavlink_record import MATCH_M
+from flock_mav.review.tlog import scan_bytes
 
 FRAME_WALL_S = 0.2
 """A new frame at most this often (wall seconds): five updates a second whatever the speed-up."""
 LONG_POLL_S = 1.0
 """How long a /feed request waits for a new frame before answering with none."""
 MAX_FRAMES_PER_ANSWER = 2000
+TAIL_BYTES = 8192
+"""How much of the end of each companion-link tlog is read for the agent's latest suspicions."""
+OPEN_END = 1e9
+"""The end time of a suspicion that still holds."""
+
+
+def latest_suspected(path: Path, tail_bytes: int = TAIL_BYTES) -> np.ndarray | None:
+    """(k, 2) north, east (the agent's LOCAL_NED) of what the agent suspected at its latest complete
+    activation in the end of its companion-link tlog, or None when the tail holds no belief of it."""
+    try:
+        with open(path, "rb") as f:
+            f.seek(max(0, path.stat().st_size - tail_bytes))
+            data = f.read()
+    except OSError:
+        return None
+    s = scan_bytes(data, str(path))  # starts mid-record: the reader skips to the first whole one
+    if not s.has("FLOCK_AGENT_BELIEF"):
+        return None
+    parts: dict[int, dict[int, np.ndarray]] = {}
+    counts: dict[int, int] = {}
+    if s.has("FLOCK_AGENT_SUSPECTED"):
+        for p in s.decode("FLOCK_AGENT_SUSPECTED"):
+            c = int(p["count"])
+            parts.setdefault(int(p["snapshot_id"]), {})[int(p["part_index"])] = np.stack(
+                [p["x"][:c], p["y"][:c]], axis=1).astype(np.float64)
+            counts[int(p["snapshot_id"])] = int(p["part_count"])
+    for b in s.decode("FLOCK_AGENT_BELIEF")[::-1]:  # the newest belief whose suspects are all here
+        sid, n = int(b["snapshot_id"]), int(b["suspected_count"])
+        if n == 0:
+            return np.zeros((0, 2))
+        if sid in parts and len(parts[sid]) == counts.get(sid, -1):
+            return np.concatenate([parts[sid][i] for i in sorted(parts[sid])])[:n]
+    return None
+
+
+def matched(points_xy: np.ndarray, xy: np.ndarray, within_m: float = MATCH_M) -> set[int]:
+    """Indexes of the vehicles (rows of `xy`, thesis frame) nearest each point, when within `within_m`."""
+    out: set[int] = set()
+    for p in points_xy:
+        d = np.hypot(*(xy - p).T)
+        d = np.where(np.isfinite(d), d, np.inf)
+        j = int(np.argmin(d)) if len(d) else -1
+        if j >= 0 and d[j] <= within_m:
+            out.add(j)
+    return out
 
 
 class LiveFeed:
@@ -54,13 +107,18 @@ class LiveFeed:
         self.leader: list[list[float]] = []
         self.events: list[dict[str, Any]] = []
         self.suspected: list[int | None] = [None] * n
+        self.suspicions: list[list[float]] = []
+        """[observer, suspect, from, to] as the replay draws them (to = OPEN_END while it holds)."""
+        self._open: dict[tuple[int, int], int] = {}
+        self._starts = start_positions(mission)
         self.done = False
         self._last_wall = -float("inf")
         self._cond = threading.Condition()
 
     def add(self, status: dict[str, Any], t_s: float, beliefs: Callable[[], dict[int, dict[str, Any]]] | None = None,
-            now: float | None = None) -> bool:
-        """Take one status (mission time `t_s`); a frame is kept at most every FRAME_WALL_S. True if kept."""
+            now: float | None = None, links: Path | None = None) -> bool:
+        """Take one status (mission time `t_s`); a frame is kept at most every FRAME_WALL_S. True if kept.
+        `links`: the run's link tlogs, whose companion links tell whom each agent suspects."""
         now = time.monotonic() if now is None else now
         if now - self._last_wall < FRAME_WALL_S or (self.t and t_s <= self.t[-1]):
             return False
@@ -68,6 +126,7 @@ class LiveFeed:
         xy = world_xy(self.m, status)
         seen = {c["robot"] for c in self.crashes}
         said = beliefs() if beliefs is not None else {}
+        suspects = self._suspects(status, xy, links) if links is not None else {}
         with self._cond:
             if not self.t:
                 self.events.append({"t": 0.0, "kind": "handover", "label": "handover to the agents"})
@@ -83,8 +142,31 @@ class LiveFeed:
                 self.leader.append([round(float(t_s), 3), leaders[0]])
             for i in range(len(self.suspected)):
                 self.suspected[i] = said.get(i, {}).get("suspected")
+            self._update_suspicions(suspects, round(float(t_s), 3))
             self._cond.notify_all()
         return True
+
+    def _suspects(self, status: dict[str, Any], xy: np.ndarray, links: Path) -> dict[int, set[int]]:
+        """observer -> the vehicles it suspects now (its latest activation's list, matched to ground truth)."""
+        out: dict[int, set[int]] = {}
+        for i, v in enumerate(status["vehicles"]):
+            if v["crashed"]:
+                continue
+            ned = latest_suspected(links / f"vehicle{i:03d}-companion.tlog")
+            if ned is not None:
+                out[i] = matched(self._starts[i] + ned_to_thesis(ned), xy) - {i}
+        return out
+
+    def _update_suspicions(self, suspects: dict[int, set[int]], t: float) -> None:
+        for (p, q), k in list(self._open.items()):
+            if p in suspects and q not in suspects[p]:
+                self.suspicions[k][3] = t
+                del self._open[(p, q)]
+        for p, qs in suspects.items():
+            for q in sorted(qs):
+                if (p, q) not in self._open:
+                    self._open[(p, q)] = len(self.suspicions)
+                    self.suspicions.append([p, q, t, OPEN_END])
 
     def finish(self, t_s: float | None = None, label: str = "mission over") -> None:
         """The run is over: pages stop polling after their next answer."""
@@ -104,6 +186,7 @@ class LiveFeed:
             out: dict[str, Any] = {
                 "t": self.t[since:end], "x": [xs[since:end] for xs in self.x], "y": [ys[since:end] for ys in self.y],
                 "crashes": list(self.crashes), "leader": [list(p) for p in self.leader], "events": list(self.events),
+                "suspicions": [list(x) for x in self.suspicions],
                 "suspected": list(self.suspected), "next": end, "done": self.done and end == len(self.t),
             }
             if since == 0:
@@ -143,6 +226,12 @@ class LiveView:
         self.server = http.server.ThreadingHTTPServer((host, 0), Handler)
         self.server.daemon_threads = True
         self._thread = threading.Thread(target=self.server.serve_forever, name="live-view", daemon=True)
+        self._latest: tuple[Any, ...] | None = None
+        self._news = threading.Event()
+        self._stop = threading.Event()
+        self._worker = threading.Thread(target=self._frames, name="live-view-frames", daemon=True)
+        self.error: str | None = None
+        """Why the frames stopped, if they did (the run goes on either way)."""
 
     @property
     def url(self) -> str:
@@ -151,17 +240,39 @@ class LiveView:
         return f"http://{host}:{port}/?token={self.token}"
 
     def start(self) -> LiveView:
-        """Serve in a background thread."""
+        """Serve, and build frames, in background threads."""
         self._thread.start()
+        self._worker.start()
         return self
 
     def observe(self, status: dict[str, Any], t_s: float,
-                beliefs: Callable[[], dict[int, dict[str, Any]]] | None = None) -> None:
-        """The runner's status hook: one status at mission time `t_s`."""
-        self.feed.add(status, t_s, beliefs)
+                beliefs: Callable[[], dict[int, dict[str, Any]]] | None = None, out_dir: Path | None = None) -> None:
+        """The runner's status hook: one status at mission time `t_s` (`out_dir`: the run folder). It only
+        keeps the status: the frame, with its file reads, is built in the view's own thread, so the runner's
+        loop (fault times, supervision) never waits for the view."""
+        self._latest = (status, t_s, beliefs, out_dir)
+        self._news.set()
+
+    def _frames(self) -> None:
+        while not self._stop.is_set():
+            self._news.wait(FRAME_WALL_S)
+            self._news.clear()
+            latest = self._latest
+            if latest is None:
+                continue
+            status, t_s, beliefs, out_dir = latest
+            try:
+                self.feed.add(status, t_s, beliefs, links=None if out_dir is None else Path(out_dir) / LINKS_DIR)
+            except Exception as exc:  # a view of the run never stops the run
+                self.error = f"{type(exc).__name__}: {exc}"
+                return
+            self._stop.wait(FRAME_WALL_S / 2)
 
     def close(self) -> None:
         """Tell pages the run is over, stop serving and free the port."""
+        self._stop.set()
+        self._news.set()
+        self._worker.join(timeout=5)
         self.feed.finish()
         self.server.shutdown()
         self.server.server_close()

@@ -292,6 +292,8 @@ def run(args: argparse.Namespace) -> int:
     finally:
         if view is not None:
             view.close()
+            if view.error:
+                print(f"the live view stopped ({view.error}); the mission went on", file=sys.stderr)
     print_summary(doc)
     print(f"run folder: {state.out_dir}", file=sys.stderr)
     return 0 if doc["ok"] else 1

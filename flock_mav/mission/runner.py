@@ -34,8 +34,9 @@ from flock_mav.mission.world import obstacles_latlon, path_latlon, world_documen
 from flock_mav.signals import StopSignals
 from sim_vehicle.config import SimConfig
 
-StatusObserver = Callable[[dict[str, Any], float, Callable[[], dict[int, dict[str, Any]]]], None]
-"""(status, mission time, the agents' latest beliefs on demand) -> None: sees the flight as it goes."""
+StatusObserver = Callable[[dict[str, Any], float, Callable[[], dict[int, dict[str, Any]]], Path], None]
+"""(status, mission time, the agents' latest beliefs on demand, the run folder) -> None: sees the flight
+as it goes."""
 
 FAULT_TOLERANT = ("ft", "fr", "fr-mc")
 """Algorithms that detect crashes by stillness: with telemetry they keep silent neighbours (the crash model)."""
@@ -368,7 +369,7 @@ class MissionRunner:
                 self._note_exits(t)
                 if self.observer is not None:
                     try:
-                        self.observer(status, t, self._beliefs)
+                        self.observer(status, t, self._beliefs, self.out)
                     except Exception as exc:  # a view of the run never stops the run
                         self.observer = None
                         self.progress(f"  ! the live view stopped ({type(exc).__name__}: {exc}); the mission goes on")

@@ -338,7 +338,7 @@ SCRIPT = r"""
       ['crashes', 'leader', 'suspicions', 'events', 'collisions', 'suspected'].forEach(function (k) { if (u[k]) { d[k] = u[k]; } });
       self.done = !!u.done;
       if (grew) { self.updates++; }
-      if (grew || u.meta) { self.prepare(); if (u.meta) { self.legend(); } }
+      if (grew || u.meta) { self.prepare(); self.legend(); }
       if (self.n()) { self.draw(self.follow ? self.n() - 1 : self.frame); }
       else { self.timeEl.textContent = u.done ? 'the run ended before the handover' : 'waiting for the handover ...'; }
       if (u.done) { self.timeEl.textContent += '  (run over)'; }
