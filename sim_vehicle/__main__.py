@@ -16,6 +16,7 @@ from sim_vehicle.config import (
     LOOK_TRIGGERS,
     PERCEPTION_SOURCES,
     SCHEDULES,
+    Security,
     SimConfig,
     load_world,
     world_from_mapping,
@@ -89,7 +90,39 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--ready-file", type=Path, help="write the ports (JSON) here once listening")
     p.add_argument("--duration", type=float, help="stop after this many sim seconds")
     p.add_argument("--paused", action="store_true", help="start paused (resume through the control interface)")
+    sec = p.add_argument_group("security (docs/security.md)")
+    sec.add_argument("--signing-key", type=Path, metavar="FILE",
+                     help="sign and verify every vehicle link with MAVLink 2 signing; FILE holds one passphrase "
+                     "line (the key is its SHA-256, as MAVProxy's `signing setup PASSPHRASE`), mode 600")
+    sec.add_argument("--unsigned-ground", action="store_true",
+                     help="with --signing-key: ground links stay unsigned (MAVSDK 4 cannot sign) but each is "
+                     "pinned to the one station that paired first")
+    sec.add_argument("--sysid-enforce", action="store_true",
+                     help="SYSID_ENFORCE: take frames only from SYSID_MYGCS and the vehicle's own system id; "
+                     "others' commands get MAV_RESULT_DENIED")
+    sec.add_argument("--sysid-mygcs", type=int, default=255, metavar="SYSID",
+                     help="SYSID_MYGCS: the ground station's system id (default 255; MAVSDK's is 245)")
+    sec.add_argument("--control-token", type=Path, metavar="FILE",
+                     help="every control request must carry the token in FILE (one line, mode 600)")
+    sec.add_argument("--insecure", action="store_true",
+                     help="allow a non-loopback --bind without --signing-key (anyone on that network can fly)")
     return p
+
+
+def security_from_args(args: argparse.Namespace) -> Security:
+    """The security flags, with the key and token read from their files (KeyFileError if they cannot be)."""
+    from flock_mav.protocol.link_security import read_key, read_secret
+
+    if args.unsigned_ground and args.signing_key is None:
+        raise ParameterError("--unsigned-ground", "only means something with --signing-key")
+    return Security(
+        signing_key=read_key(args.signing_key) if args.signing_key is not None else None,
+        unsigned_ground=args.unsigned_ground,
+        sysid_enforce=args.sysid_enforce,
+        sysid_mygcs=args.sysid_mygcs,
+        control_token=read_secret(args.control_token, "control token") if args.control_token is not None else None,
+        insecure=args.insecure,
+    )
 
 
 def config_from_args(args: argparse.Namespace) -> SimConfig:
@@ -105,6 +138,7 @@ def config_from_args(args: argparse.Namespace) -> SimConfig:
         "duration_s": args.duration,
         "outs": tuple(args.out) or None,
         "start": args.start,
+        "security": security_from_args(args),
     }
     if args.lockstep:
         overrides["lockstep"] = True
@@ -136,7 +170,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         cfg = config_from_args(args)
-    except ParameterError as exc:
+    except FlockMavError as exc:
         print(f"sim-vehicle: error: {exc}", file=sys.stderr)
         return 2
     from sim_vehicle.sim import Simulation, write_ready_file
@@ -160,8 +194,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"... and {len(info['vehicles']) - len(shown)} more (ports every 10)")
         speed = "lockstep" if cfg.lockstep else ("max" if math.isinf(cfg.speedup) else f"{cfg.speedup:g}x")
         expected = control_port(cfg.base_port) if cfg.base_port else info["control_port"]
+        sec = cfg.security
+        auth = "token required" if sec.control_token is not None else "unauthenticated: any local process may use it"
+        links = ("signed" + (", ground links unsigned but pinned" if sec.unsigned_ground else "")
+                 if sec.signing_key is not None else "unsigned")
         print(
-            f"control interface tcp {info['bind']}:{expected}; clock {speed}; schedule {cfg.schedule.model}",
+            f"control interface tcp {LOCALHOST}:{expected} ({auth}); clock {speed}; schedule {cfg.schedule.model}; "
+            f"links {links}; SYSID_ENFORCE {int(sec.sysid_enforce)} SYSID_MYGCS {sec.sysid_mygcs}",
             flush=True,
         )
 

@@ -226,6 +226,37 @@ class Schedule:
 
 
 @dataclass(frozen=True)
+class Security:
+    """Who may fly the vehicles (flock_mav/protocol/link_security.py, docs/security.md).
+
+    signing_key: the 32-byte secret every vehicle link signs and verifies with (None: unsigned);
+    unsigned_ground: ground links stay unsigned (MAVSDK 4 cannot sign) but pinned to one paired
+    station; sysid_enforce / sysid_mygcs: ArduPilot's SYSID_ENFORCE and SYSID_MYGCS; control_token:
+    every control request must carry it (None: the loopback control interface takes any local
+    client); insecure: allow a non-loopback `bind` without signing.
+    """
+
+    signing_key: bytes | None = field(default=None, repr=False)
+    unsigned_ground: bool = False
+    sysid_enforce: bool = False
+    sysid_mygcs: int = 255
+    control_token: str | None = field(default=None, repr=False)
+    insecure: bool = False
+
+
+def is_loopback(address: str) -> bool:
+    """Whether a bind address reaches only this host (127.0.0.0/8, ::1, localhost)."""
+    import ipaddress
+
+    if address == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(address).is_loopback
+    except ValueError:
+        return False
+
+
+@dataclass(frozen=True)
 class SimConfig:
     """Everything one simulator run needs. Positions are world NED metres about `origin`."""
 
@@ -258,6 +289,7 @@ class SimConfig:
     ready_file: Path | None = None
     duration_s: float | None = None
     start_paused: bool = False
+    security: Security = field(default_factory=Security)
 
     def __post_init__(self) -> None:
         _check(self)
@@ -337,6 +369,12 @@ def _check(c: SimConfig) -> None:
     top = swarm_port if c.perception.telemetry else companion_port
     if c.base_port and top(c.base_port, c.count - 1) > 65535:
         raise bad("base_port", f"leaves no room for {c.count} vehicles below port 65535", c.base_port)
+    sec = c.security
+    if not (isinstance(sec.sysid_mygcs, int) and 1 <= sec.sysid_mygcs <= 255):
+        raise bad("sysid_mygcs", "must be a system id in [1, 255]", sec.sysid_mygcs)
+    if not is_loopback(c.bind) and sec.signing_key is None and not sec.insecure:
+        raise bad("bind", "a non-loopback address without --signing-key lets anyone on the network fly the "
+                  "vehicles; add --signing-key FILE, or --insecure to accept that", c.bind)
     if c.duration_s is not None and not (c.duration_s > 0):
         raise bad("duration_s", "must be > 0", c.duration_s)
     start_field = (lambda i: f"vehicles.positions_ne_m[{i}]") if c.starts_ne else (lambda i: "vehicles.spacing_m")

@@ -1,5 +1,8 @@
 """The simulator's control interface: JSON Lines over TCP on 127.0.0.1 (see sim_vehicle/README.md).
 
+Never on the MAVLink `--bind` address. With a token (`--control-token FILE`), every request must
+carry it as "token" or is refused (and counted); without, any local client is trusted.
+
 One request per line, one reply per request, in order: `{"op": "crash", "vehicle": 2, "at_s": 30}`
 -> `{"ok": true, ...}` or `{"ok": false, "error": "..."}`. An optional "id" (string, number or
 null) is echoed. This file only carries bytes; what the operations do is decided in sim.py.
@@ -14,6 +17,7 @@ that leaves more than MAX_UNSENT bytes of replies unread is dropped, never waite
 from __future__ import annotations
 
 import contextlib
+import hmac
 import json
 import math
 import selectors
@@ -106,7 +110,12 @@ class ControlServer:
         port: int,
         selector: selectors.BaseSelector,
         handle: Callable[[dict[str, Any]], dict[str, Any] | Deferred],
+        token: str | None = None,
     ) -> None:
+        self.token = token
+        """Every request must carry this as "token" (None: any client of the loopback port is trusted)."""
+        self.refused = 0
+        """Requests refused for a missing or wrong token."""
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         bind_or_explain(self.sock, bind, port, "control interface")
@@ -210,6 +219,15 @@ class ControlServer:
         except BadRequest as exc:
             self._send(client, _error(f"bad request: {exc}"))
             return
+        if self.token is not None:
+            given = req.pop("token", None)
+            if not (isinstance(given, str) and hmac.compare_digest(given.encode(), self.token.encode())):
+                self.refused += 1
+                rep = _error("unauthenticated: this control interface needs the run's token (--control-token)")
+                if "id" in req:
+                    rep["id"] = req["id"]
+                self._send(client, rep)
+                return
         try:
             rep = self._handle(req)
         except Exception:  # a bad request must never stop the simulator; the trace goes to the log
@@ -305,8 +323,11 @@ def _error(message: str) -> dict[str, Any]:
     return {"ok": False, "error": message}
 
 
-def request(port: int, req: dict[str, Any], host: str = "127.0.0.1", timeout_s: float = 10.0) -> dict[str, Any]:
+def request(port: int, req: dict[str, Any], host: str = "127.0.0.1", timeout_s: float = 10.0,
+            token: str | None = None) -> dict[str, Any]:
     """One request to a running simulator's control interface, and its reply (a small client)."""
+    if token is not None:
+        req = {**req, "token": token}
     with socket.create_connection((host, port), timeout=timeout_s) as s:
         s.sendall((json.dumps(req) + "\n").encode())
         buf = b""

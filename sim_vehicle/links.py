@@ -1,9 +1,11 @@
 """A vehicle's MAVLink links: UDP endpoints, the chain of fault wrappers on top, and the port the core uses.
 
 Outbound: the core hands a payload to its LinkPort, which frames it (the link's own sequence
-numbers) and passes it down the chain of wrappers (faults.py) to the endpoint. Inbound: datagrams
-from the endpoint go up the same chain before they are decoded. A UDP endpoint streams to every
-peer that has sent it a packet, plus any fixed `--out` address.
+numbers), signs it on a signed link, and passes it down the chain of wrappers (faults.py) to the
+endpoint. Inbound: each datagram is first judged by the link's security (flock_mav/protocol/
+link_security.py: signature, accepted system ids, pairing), then goes up the chain before it is
+decoded. A UDP endpoint streams to the peers its security paired (senders of valid frames from
+accepted ids, never of noise), plus any fixed `--out` address.
 """
 
 from __future__ import annotations
@@ -15,10 +17,13 @@ from typing import Protocol
 
 from flock_mav.errors import FlockMavError
 from flock_mav.protocol import codec
+from flock_mav.protocol.dialect import mavlink
+from flock_mav.protocol.link_security import LinkSecurity, SysidPolicy
 from flock_mav.protocol.tlog import TlogWriter
 from sim_vehicle.core import TELEMETRY
 
 MAX_PEERS = 8
+_COMMAND_ACK = codec.spec("COMMAND_ACK")
 
 
 class PortInUseError(FlockMavError):
@@ -97,7 +102,8 @@ class UdpEndpoint:
         self.dropped = 0
 
     def peer(self, addr: tuple[str, int]) -> None:
-        """Remember a peer that sent us something (most recent last, at most MAX_PEERS)."""
+        """Remember a peer that sent us something (most recent last, at most MAX_PEERS): the swarm
+        radio's endpoints; the vehicle links' peers are set by their security instead."""
         if addr in self.peers:
             return
         self.peers.append(addr)
@@ -111,6 +117,12 @@ class UdpEndpoint:
             self._sendto(frame, addr)
         for addr in self.outs:
             self._sendto(frame, addr)
+
+    def sendto(self, frame: bytes, addr: tuple[str, int]) -> None:
+        """Send one datagram to one address (an answer to a sender that is no peer)."""
+        if self.tap is not None:
+            self.tap.add_datagram(frame)
+        self._sendto(frame, addr)
 
     def _sendto(self, frame: bytes, addr: tuple[str, int]) -> None:
         try:
@@ -161,6 +173,17 @@ class SinkEndpoint:
         pass
 
 
+def security_for(signing_key: bytes | None, unsigned_ground: bool, policy: SysidPolicy, link: int,
+                 clock_s: Callable[[], float]) -> LinkSecurity:
+    """The security of one vehicle link: signed with `signing_key` (the ground link unsigned but pinned
+    to one station if `unsigned_ground`), taking frames from the ids `policy` accepts."""
+    from sim_vehicle.telemetry import LINK_GROUND
+
+    ground = link == LINK_GROUND
+    key = None if ground and unsigned_ground else signing_key
+    return LinkSecurity(key, link, policy, clock_s, pin=ground and unsigned_ground and signing_key is not None)
+
+
 BUNDLE_BYTES = 1200
 """Telemetry frames due together go out as one datagram up to this size (MAVLink over UDP allows
 several frames per datagram; MAVSDK, MAVProxy and pymavlink read them all)."""
@@ -175,11 +198,14 @@ class LinkPort:
     """
 
     def __init__(
-        self, endpoint: UdpEndpoint | SinkEndpoint, channel: codec.Channel, clock_us: Callable[[], int]
+        self, endpoint: UdpEndpoint | SinkEndpoint, channel: codec.Channel, clock_us: Callable[[], int],
+        security: LinkSecurity | None = None,
     ) -> None:
         self.endpoint = endpoint
         self.channel = channel
         self.clock_us = clock_us
+        self.security = security
+        """The link's signing, accepted ids and pairing (None: the swarm radio's ports, which have none)."""
         self.top: Link = endpoint
         self._bundle: list[bytes] = []
         self._bundle_bytes = 0
@@ -220,6 +246,8 @@ class LinkPort:
         frame = codec.frame(spec, payload, ch.seq, ch.sysid, ch.compid)
         ch.seq = (ch.seq + 1) & 0xFF
         self.frames += 1
+        if self.security is not None and self.security.signer is not None:
+            return self.security.outbound(frame)
         return frame
 
     def send(self, kind: int, spec: codec.MessageSpec, payload: bytes) -> None:
@@ -258,11 +286,42 @@ class LinkPort:
     def accepts(self, kind: int) -> bool:
         return self.top.open_for(kind)
 
-    def deliver(self, datagram: bytes) -> list[bytes]:
-        """Inbound datagram from the network -> datagrams the vehicle receives now."""
+    def deliver(self, datagram: bytes, source: tuple[str, int] | None = None) -> list[bytes]:
+        """Inbound datagram from `source` -> datagrams the vehicle receives now.
+
+        Its security judges it first: only the frames that pass go on (up the fault chain), the link's
+        peers become those it paired, and a stranger's command is answered COMMAND_ACK DENIED.
+        """
+        sec = self.security
+        if sec is not None:
+            verdict = sec.inbound(datagram, source)
+            if isinstance(self.endpoint, UdpEndpoint):
+                self.endpoint.peers = sec.peer_list()
+            for frame in verdict.denied:
+                self._deny(frame, source)
+            if not verdict.data:
+                return []
+            datagram = verdict.data
         out = self.top.deliver(datagram, self.clock_us())
         self._tap_in(out)
         return out
+
+    def _deny(self, frame: bytes, source: tuple[str, int] | None) -> None:
+        """Answer a command refused for its sender's system id (every command gets one COMMAND_ACK)."""
+        sysid, compid, msg_id = frame[5], frame[6], frame[7] | frame[8] << 8 | frame[9] << 16
+        spec = codec.spec("COMMAND_LONG" if msg_id == mavlink.MAVLINK_MSG_ID_COMMAND_LONG else "COMMAND_INT")
+        body = frame[codec.HEADER_LEN_V2:codec.HEADER_LEN_V2 + frame[1]].ljust(spec.size, b"\0")
+        fields = dict(zip(spec.wire_fields, spec.struct.unpack(body), strict=True))
+        from sim_vehicle.faults import Silenced
+
+        if fields["target_system"] not in (0, self.channel.sysid) or any(
+                isinstance(layer, Silenced) for layer in self.layers()):
+            return  # not ours to answer, or the vehicle is silent (crashed)
+        ack = self._frame(_COMMAND_ACK, codec.payload(_COMMAND_ACK, {
+            "command": fields["command"], "result": mavlink.MAV_RESULT_DENIED,
+            "target_system": sysid, "target_component": compid}))
+        if source is not None and isinstance(self.endpoint, UdpEndpoint):
+            self.endpoint.sendto(ack, source)
 
     def poll(self) -> list[bytes]:
         """Release held traffic; returns inbound datagrams due now."""

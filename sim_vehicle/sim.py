@@ -26,15 +26,17 @@ from flock_mav.errors import ParameterError
 from flock_mav.protocol import codec
 from flock_mav.protocol.dialect import mavlink, parser
 from flock_mav.protocol.identity import AGENT_COMPID, AUTOPILOT_COMPID
+from flock_mav.protocol.link_security import SysidPolicy, totals
+from flock_mav.protocol.link_security import summary_line as security_line
 from flock_mav.protocol.modes import mode_name
-from flock_mav.protocol.ports import companion_port, control_port, ground_port, swarm_port
+from flock_mav.protocol.ports import LOCALHOST, companion_port, control_port, ground_port, swarm_port
 from flock_mav.protocol.tlog import TlogWriter
 from flock_mav.signals import StopSignals
 from sim_vehicle.config import SimConfig
 from sim_vehicle.control_interface import ControlServer, Deferred
 from sim_vehicle.core import REPLY, SimCore
 from sim_vehicle.faults import Delayed, DialectOff, Lossy, Silenced, SnapshotsStopped
-from sim_vehicle.links import LinkPort, SinkEndpoint, Tap, UdpEndpoint
+from sim_vehicle.links import LinkPort, SinkEndpoint, Tap, UdpEndpoint, security_for
 from sim_vehicle.state import Phase
 from sim_vehicle.swarm_radio import SwarmRadio
 from sim_vehicle.telemetry import LINK_COMPANION, LINK_GROUND, LINK_NAMES, swarm_tlog_name
@@ -77,7 +79,8 @@ class Simulation:
             self.control: ControlServer | None = None
             if not sink:
                 port = control_port(config.base_port) if config.base_port else 0
-                self.control = ControlServer(config.bind, port, self.sel, self._control)
+                self.control = ControlServer(LOCALHOST, port, self.sel, self._control,  # never on --bind
+                                             token=config.security.control_token)
         except BaseException:
             self.close()
             raise
@@ -131,8 +134,12 @@ class Simulation:
                     ep.tap = Tap(w, unix_us)
                 pair.append(ep)
             self._endpoints.append(pair)
+            sec, sysid = c.security, int(core.sysids[i])
+            policy = SysidPolicy(sec.sysid_enforce, sec.sysid_mygcs, sysid)
             self.ports.append(
-                [LinkPort(ep, codec.Channel(int(core.sysids[i]), AUTOPILOT_COMPID), sim_us) for ep in pair]
+                [LinkPort(ep, codec.Channel(sysid, AUTOPILOT_COMPID), sim_us,
+                          security_for(sec.signing_key, sec.unsigned_ground, policy, link, time.time))
+                 for link, ep in enumerate(pair)]
             )
             if not c.perception.dialect:
                 self.ports[i][LINK_COMPANION].wrap(DialectOff)
@@ -291,7 +298,6 @@ class Simulation:
             control.service()
 
     def _udp(self, sock: socket.socket, i: int, link: int) -> None:
-        ep = self._endpoints[i][link]
         for _ in range(MAX_DATAGRAMS_PER_WAKE):
             try:
                 data, addr = sock.recvfrom(65535)
@@ -299,8 +305,7 @@ class Simulation:
                 return
             except OSError:
                 return  # e.g. an ICMP error surfaced on this socket; UDP carries on
-            ep.peer(addr)  # type: ignore[union-attr]
-            for d in self.ports[i][link].deliver(data):
+            for d in self.ports[i][link].deliver(data, addr):  # its security pairs the sender, or not
                 self._datagram(i, link, d)
 
     def _swarm_in(self, sock: socket.socket, i: int) -> None:
@@ -435,6 +440,8 @@ class Simulation:
                 "alt_m": float(f.alt_m[i]),
                 "agent_active": bool(core.agent_active[i]),
                 "layers": {LINK_NAMES[k]: [type(w).__name__ for w in self.ports[i][k].layers()] for k in (0, 1)},
+                "link_security": {LINK_NAMES[k]: self.ports[i][k].security.counters.as_dict()  # type: ignore[union-attr]
+                                  for k in (0, 1)},
             }
             for i in range(core.n)
         ]
@@ -454,6 +461,8 @@ class Simulation:
             "messages_in": core.messages_in,
             "control_clients_dropped": self.control.dropped if self.control is not None else 0,
             "log_errors": [w.error for w in self._all_writers() if w.error],
+            "link_security": self.security_totals(),
+            "control_refused": self.control.refused if self.control is not None else 0,
             "vehicles": vehicles,
         }
 
@@ -526,6 +535,10 @@ class Simulation:
         self._stop = True
         return {"ok": True, "t_s": self.core.now_us / 1e6}
 
+    def security_totals(self) -> dict[str, Any]:
+        """Every vehicle link's security counters, summed (frames signed, unsigned, refused by cause)."""
+        return totals(p.security for pair in self.ports for p in pair if p.security is not None).as_dict()
+
     # ---- the end ------------------------------------------------------------------------------
     def _all_writers(self) -> list[TlogWriter]:
         return [*self._writers, *([self.truth.writer] if self.truth is not None else [])]
@@ -540,7 +553,7 @@ class Simulation:
             f"collisions {c['collisions']}, crashes {c['crashes']}, activations {c['activations']}, "
             f"stragglers {c['stragglers']}, snapshots resent {self.core.tracker.resends}, "
             f"late answers {self.core.tracker.late_answers}, realized k {self.core.tracker.realized_k()}, "
-            f"bad frames {self.core.bad_frames}"
+            f"bad frames {self.core.bad_frames}; {security_line(self.security_totals())}"
             + "".join(f"; {w.error}, {w.lost} records lost" for w in self._all_writers() if w.error)
         )
 

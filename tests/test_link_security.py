@@ -189,7 +189,7 @@ def test_key_file_is_owner_only_and_matches_mavproxys_passphrase_hash(tmp_path):
     empty = tmp_path / "empty.key"
     empty.write_text("\n")
     empty.chmod(0o600)
-    with pytest.raises(ls.KeyFileError, match="one non-empty passphrase"):
+    with pytest.raises(ls.KeyFileError, match="one non-empty line"):
         ls.read_key(empty)
     with pytest.raises(ls.KeyFileError, match="cannot read"):
         ls.read_key(tmp_path / "missing.key")

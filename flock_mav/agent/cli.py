@@ -49,6 +49,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--look-interval", default="", metavar="T_MIN,T_MAX,TOLERANCE",
                    help="seconds: the Look intervals this agent's k was derived from (free-running agents); each "
                    "Look outside [T_min - tolerance, T_max + tolerance] is logged as a warning")
+    p.add_argument("--signing-key", metavar="FILE",
+                   help="sign and verify the vehicle link (MAVLink 2 signing); FILE holds one passphrase line, "
+                   "mode 600 (the key is its SHA-256, as MAVProxy's `signing setup`); needs udpout: or udpin:")
     p.add_argument("--log", help="append JSON Lines status records to this file")
     p.add_argument("--duration", type=float, help="stop after this many wall seconds")
 
@@ -155,8 +158,10 @@ def _obstacles(text: str) -> tuple[dict[str, object], ...]:
 def run(args: argparse.Namespace) -> int:
     """Run the agent until SIGTERM/SIGINT (or --duration); print a last status line."""
     from flock_mav.agent.shell import AgentProcess, status_line, write_line
+    from flock_mav.protocol.link_security import read_key
 
     core = build_core(args)
-    last = AgentProcess(core, args.connect, args.log, swarm=args.swarm).run(args.duration)
+    key = read_key(args.signing_key) if args.signing_key else None
+    last = AgentProcess(core, args.connect, args.log, swarm=args.swarm, signing_key=key).run(args.duration)
     write_line(status_line(last))
     return 0

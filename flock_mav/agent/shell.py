@@ -1,4 +1,8 @@
-"""The agent process: a pymavlink link to the vehicle's companion port around the sans-IO core.
+"""The agent process: a link to the vehicle's companion port around the sans-IO core.
+
+`udpout:` / `udpin:` links are one UDP socket connected to the vehicle, through the link-security
+layer (companion_link.py: signing with `--signing-key`, frames only from the vehicle's system id);
+any other pymavlink connection string is a stock mavutil connection (no signing).
 
 With telemetry perception, a second pymavlink connection (any connection string: the simulator's
 swarm port, a radio, a router's output) carries the neighbours' fixes to the core's neighbour table.
@@ -16,7 +20,9 @@ import time
 from pathlib import Path
 from typing import IO, Any
 
+from flock_mav.agent.companion_link import SCHEMES, CompanionLink
 from flock_mav.agent.core import AgentCore, Outgoing
+from flock_mav.errors import ParameterError
 from flock_mav.protocol.dialect import mavutil_connection
 from flock_mav.protocol.identity import AGENT_COMPID
 from flock_mav.signals import StopSignals
@@ -35,11 +41,18 @@ RATE_WARNINGS_SHOWN = 10
 class AgentProcess:
     """One agent on one MAVLink connection string (e.g. `udpout:127.0.0.1:14551`)."""
 
-    def __init__(self, core: AgentCore, connect: str, log_path: str | None = None, swarm: str | None = None) -> None:
+    def __init__(self, core: AgentCore, connect: str, log_path: str | None = None, swarm: str | None = None,
+                 signing_key: bytes | None = None) -> None:
         self.core = core
         self.connect = connect
-        self.conn = mavutil_connection(connect, source_system=core.sysid or DEFAULT_SYSID,
-                                       source_component=AGENT_COMPID)
+        self.conn: Any
+        if connect.partition(":")[0] in SCHEMES:  # a connected socket through the link-security layer
+            self.conn = CompanionLink(connect, core.sysid or DEFAULT_SYSID, AGENT_COMPID, signing_key, core.sysid)
+        elif signing_key is not None:
+            raise ParameterError("--signing-key", f"needs --connect {' or '.join(SCHEMES)}:HOST:PORT", connect)
+        else:
+            self.conn = mavutil_connection(connect, source_system=core.sysid or DEFAULT_SYSID,
+                                           source_component=AGENT_COMPID)
         self.swarm = swarm
         self.swarm_conn: Any = None
         if swarm is not None:  # a neighbour's fixes are common-dialect messages; ours decodes them (and is loaded)
@@ -64,6 +77,9 @@ class AgentProcess:
                 self.log.write(json.dumps(rec) + "\n")
             return rec
         telemetry = {"telemetry": core.tstats.as_dict(core.table)} if core.telemetry else {}
+        security = getattr(self.conn, "security", None)
+        if security is not None:
+            telemetry["link_security"] = security.counters.as_dict()
         rec = {"wall_s": round(time.time(), 3), "event": event, "sysid": core.sysid,
                "sim_time_ms": core.sim_time_ms, "flying": core.flying, "link_up": core.link_up,
                **core.stats.as_dict(core.assembler), **core.belief_summary(), **telemetry, **extra}
@@ -149,7 +165,14 @@ def status_line(rec: dict[str, Any]) -> str:
             f"snapshots={rec['snapshots_completed']} ignored={rec['snapshots_ignored']} "
             f"dropped={rec['snapshots_dropped']} malformed_parts={rec['parts_malformed']} "
             f"corruptions={rec['corruptions']} step_errors={rec['step_errors']} link_losses={rec['link_losses']} "
-            f"answers_repeated={rec['answers_repeated']}" + _telemetry_line(rec))
+            f"answers_repeated={rec['answers_repeated']}" + _telemetry_line(rec) + _security_line(rec))
+
+
+def _security_line(rec: dict[str, Any]) -> str:
+    s = rec.get("link_security")
+    if not s:
+        return ""
+    return f" frames_refused={sum(s['refused'].values())} signed_in={s['signed_in']} signed_out={s['signed_out']}"
 
 
 def _telemetry_line(rec: dict[str, Any]) -> str:

@@ -1,5 +1,7 @@
 """Clients of the simulator's control interface (JSON Lines over TCP, sim_vehicle/README.md).
 
+With a token (the run's `control.token`, the simulator's --control-token) every request carries it.
+
 `AsyncSimControl` is the runner's: every request is awaited with a deadline, so a simulator that hangs
 never blocks the event loop (signals, the ground station and the stop go on). `SimControl` is a
 blocking client for scripts. Both frame requests and read replies with the same two functions.
@@ -24,9 +26,12 @@ class ControlError(FlockMavError):
     """The simulator refused a request, or its control interface went away or stopped answering."""
 
 
-def encode_request(op: str, fields: dict[str, Any]) -> bytes:
-    """One request line: `{"op": op, **fields}`."""
-    return (json.dumps({"op": op, **fields}) + "\n").encode()
+def encode_request(op: str, fields: dict[str, Any], token: str | None = None) -> bytes:
+    """One request line: `{"op": op, **fields}`, with the control token if the simulator wants one."""
+    req = {"op": op, **fields}
+    if token is not None:
+        req["token"] = token
+    return (json.dumps(req) + "\n").encode()
 
 
 def decode_reply(op: str, line: bytes | str) -> dict[str, Any]:
@@ -48,22 +53,25 @@ class AsyncSimControl:
     A request that times out or is cancelled leaves its reply unread, so the connection is closed then
     (a late reply must never be taken for the answer to the next request)."""
 
-    def __init__(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter, timeout_s: float) -> None:
+    def __init__(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter, timeout_s: float,
+                 token: str | None = None) -> None:
         self._reader = reader
         self._writer = writer
         self.timeout_s = timeout_s
+        self._token = token
         self._broken: str | None = None
 
     @classmethod
     async def connect(cls, port: int, host: str = "127.0.0.1",
-                      timeout_s: float = REQUEST_TIMEOUT_S) -> AsyncSimControl:
-        """Open the connection (ControlError if the port does not accept it within `timeout_s`)."""
+                      timeout_s: float = REQUEST_TIMEOUT_S, token: str | None = None) -> AsyncSimControl:
+        """Open the connection (ControlError if the port does not accept it within `timeout_s`); `token`
+        goes with every request (the simulator's --control-token)."""
         try:
             reader, writer = await asyncio.wait_for(asyncio.open_connection(host, port, limit=MAX_REPLY_BYTES),
                                                     timeout_s)
         except (OSError, TimeoutError) as exc:
             raise ControlError(f"control interface on port {port}: {exc or 'no connection'}") from None
-        return cls(reader, writer, timeout_s)
+        return cls(reader, writer, timeout_s, token)
 
     async def request(self, op: str, timeout_s: float | None = None, **fields: Any) -> dict[str, Any]:
         """Send `{"op": op, **fields}` and await the reply (ControlError unless ok, or after `timeout_s`)."""
@@ -72,7 +80,7 @@ class AsyncSimControl:
         limit = self.timeout_s if timeout_s is None else timeout_s
         done = False
         try:
-            self._writer.write(encode_request(op, fields))
+            self._writer.write(encode_request(op, fields, self._token))
             line = await asyncio.wait_for(self._exchange(), limit)
             done = True
         except TimeoutError:
@@ -100,14 +108,16 @@ class AsyncSimControl:
 class SimControl:
     """A blocking connection to the control port for scripts; `request` sends one op and returns its reply."""
 
-    def __init__(self, port: int, host: str = "127.0.0.1", timeout_s: float = REQUEST_TIMEOUT_S) -> None:
+    def __init__(self, port: int, host: str = "127.0.0.1", timeout_s: float = REQUEST_TIMEOUT_S,
+                 token: str | None = None) -> None:
+        self._token = token
         self._sock = socket.create_connection((host, port), timeout=timeout_s)
         self._file = self._sock.makefile("rb")
 
     def request(self, op: str, **fields: Any) -> dict[str, Any]:
         """Send `{"op": op, **fields}`; ControlError unless the reply says ok."""
         try:
-            self._sock.sendall(encode_request(op, fields))
+            self._sock.sendall(encode_request(op, fields, self._token))
             line = self._file.readline(MAX_REPLY_BYTES)
         except OSError as exc:
             raise ControlError(f"control interface: {op}: {exc}") from None

@@ -29,6 +29,7 @@ from flock_mav.mission import live as live_figures
 from flock_mav.mission.control import AsyncSimControl, ControlError
 from flock_mav.mission.gcs import GroundStation
 from flock_mav.mission.processes import Child, Supervisor
+from flock_mav.mission.security import CONTROL_TOKEN_FILE, SIGNING_KEY_FILE, RunSecrets, make_secrets
 from flock_mav.mission.spec import Fault, Mission, load_mission, with_overrides
 from flock_mav.mission.world import obstacles_latlon, path_latlon, world_document, write_toml
 from flock_mav.signals import StopSignals
@@ -60,7 +61,7 @@ RUN_MARKER = ".flock-mav-run"
 """Written when a run claims its folder (JSON: pid, host, start time): the mark of a folder `--overwrite`
 may replace."""
 RUN_FILES = frozenset({MISSION_FILE, WORLD_FILE, TRUTH_TLOG, READY_FILE, SIM_LOG, GCS_LOG, SUMMARY_FILE,
-                       METRICS_FILE, AGENTS_DIR, LINKS_DIR, RUN_MARKER})
+                       METRICS_FILE, AGENTS_DIR, LINKS_DIR, RUN_MARKER, SIGNING_KEY_FILE, CONTROL_TOKEN_FILE})
 PREPARED_FILES = frozenset({MISSION_FILE, WORLD_FILE, AGENTS_DIR, LINKS_DIR})
 """What every run writes before it starts anything: with only run files besides, an unmarked folder (a run
 of a version that wrote no marker) is recognised as a run folder."""
@@ -192,6 +193,8 @@ class MissionRunner:
         self.agents: list[Child] = []
         self.control: AsyncSimControl | None = None
         self.ready: dict[str, Any] = {}
+        self.secrets: RunSecrets | None = None
+        """The run's signing key and control token (made in the run folder before anything starts)."""
         self.signals = signals
         self._stop = asyncio.Event()
         self._t: float | None = None
@@ -205,6 +208,7 @@ class MissionRunner:
         shutil.copyfile(self.m.source, self.out / MISSION_FILE)
         world = self.out / WORLD_FILE
         write_toml(world_document(self.m), world)
+        self.secrets = make_secrets(self.out)
         return world
 
     async def _start_sim(self, world: Path) -> None:
@@ -213,11 +217,14 @@ class MissionRunner:
         argv = [_python(), "-m", "sim_vehicle", "--world", str(world), "--base-port", "0",
                 "--ready-file", str(ready_file), "--tlog", str(self.out / TRUTH_TLOG),
                 "--link-tlogs", str(self.out / LINKS_DIR)]
+        assert self.secrets is not None
+        argv += self.secrets.sim_args()
         argv += ["--lockstep"] if self.lockstep else ["--speedup", "max" if self.speedup == float("inf")
                                                       else str(self.speedup)]
         self.sim = self.sup.start("sim", argv, self.out / SIM_LOG)
         self.ready = await self._until_stop(self._ready_of(self.sim, ready_file))
-        self.control = await self._until_stop(AsyncSimControl.connect(int(self.ready["control_port"])))
+        self.control = await self._until_stop(AsyncSimControl.connect(int(self.ready["control_port"]),
+                                                                       token=self.secrets.token))
 
     async def _ready_of(self, sim: Child, ready_file: Path) -> dict[str, Any]:
         """The ready file this simulator wrote (its pid in it: no other run's file passes)."""
@@ -244,6 +251,7 @@ class MissionRunner:
                     "--algorithm", self.m.algorithm, "--params-json", params,
                     "--altitude", str(self.m.vehicles.altitude_m), "--sysid", str(v["sysid"]),
                     "--log", str(self.out / AGENTS_DIR / f"agent{i:03d}.jsonl")]
+            argv += self.secrets.agent_args() if self.secrets is not None else []
             if path:
                 argv.append(f"--path={path}")  # "=": a path starting with a negative latitude is no option
             argv += self._perception_args(i, v)
@@ -468,7 +476,8 @@ class MissionRunner:
 
 
 def _compact(status: dict[str, Any]) -> dict[str, Any]:
-    keep = ("t_s", "realtime_factor", "activations", "collisions", "crashes", "stragglers", "resends", "realized_k")
+    keep = ("t_s", "realtime_factor", "activations", "collisions", "crashes", "stragglers", "resends", "realized_k",
+            "link_security", "control_refused")
     out = {k: status.get(k) for k in keep}
     out["vehicles"] = [{k: v[k] for k in ("index", "crashed", "north_m", "east_m", "alt_m", "mode", "armed")}
                        for v in status["vehicles"]]

@@ -12,6 +12,8 @@ AUTOPILOT_COMPID = 1
 AGENT_COMPID = 191
 """MAV_COMP_ID_ONBOARD_COMPUTER: the onboard flocking agent."""
 GCS_SYSID = 255
+MAVSDK_GCS_SYSID = 245
+"""MAVSDK's own system id as a ground station (the runner's): SYSID_MYGCS of a mission's vehicles."""
 UNIQUE_SYSIDS = 254
 
 

@@ -39,6 +39,8 @@ ArduPilot and pymavlink)."""
 UNSIGNED_ALLOWED = frozenset({mavlink.MAVLINK_MSG_ID_RADIO_STATUS, 166})
 """Unsigned messages a signed link still takes (ArduPilot's and MAVProxy's choice: a radio's own,
 RADIO_STATUS and ardupilotmega's RADIO, 166)."""
+GROUND_LINK_ID, COMPANION_LINK_ID = 0, 1
+"""Signing link ids of a vehicle's two links (the same numbers as the simulator's link indexes)."""
 MAX_PEERS = 8
 PEER_SILENCE_S = 5.0
 """A pinned link (one paired station) may pair anew after this long without a frame from its peer."""
@@ -71,28 +73,34 @@ def key_from_passphrase(passphrase: str) -> bytes:
     return hashlib.sha256(raw).digest()
 
 
-def read_key(path: str | Path) -> bytes:
-    """The secret key in a key file (one passphrase line); refused if others may read or write the file."""
+def read_secret(path: str | Path, what: str = "signing key") -> str:
+    """The one ASCII line of a secret file (a key's passphrase, a token); refused if others may use the file."""
     p = Path(path)
     try:
         mode = p.stat().st_mode
         text = p.read_bytes()
     except OSError as exc:
-        raise KeyFileError(f"signing key {p}: cannot read it: {exc.strerror}") from None
+        raise KeyFileError(f"{what} {p}: cannot read it: {exc.strerror}") from None
     if mode & (stat.S_IRWXG | stat.S_IRWXO):
-        raise KeyFileError(f"signing key {p}: readable or writable by others (mode {stat.S_IMODE(mode):04o}); "
+        raise KeyFileError(f"{what} {p}: readable or writable by others (mode {stat.S_IMODE(mode):04o}); "
                            "chmod 600 it")
     try:
-        passphrase = text.decode("ascii").strip()
+        secret = text.decode("ascii").strip()
     except UnicodeDecodeError:
-        raise KeyFileError(f"signing key {p}: not an ASCII passphrase") from None
-    if not passphrase or "\n" in passphrase:
-        raise KeyFileError(f"signing key {p}: must hold one non-empty passphrase line")
-    return key_from_passphrase(passphrase)
+        raise KeyFileError(f"{what} {p}: not ASCII text") from None
+    if not secret or "\n" in secret:
+        raise KeyFileError(f"{what} {p}: must hold one non-empty line")
+    return secret
+
+
+def read_key(path: str | Path) -> bytes:
+    """The secret key in a key file (one passphrase line); refused if others may read or write the file."""
+    return key_from_passphrase(read_secret(path))
 
 
 def write_key(path: str | Path) -> Path:
-    """Make a new key file (a random 64-hex-digit passphrase), owner-only from its creation; refuses to overwrite."""
+    """Make a new secret file (a random 64-hex-digit line: a key's passphrase or a control token),
+    owner-only from its creation; refuses to overwrite."""
     p = Path(path)
     fd = os.open(p, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
     with os.fdopen(fd, "w", encoding="ascii") as f:
@@ -381,3 +389,13 @@ def totals(links: Iterable[LinkSecurity]) -> LinkCounters:
     for s in links:
         out.add(s.counters)
     return out
+
+
+def summary_line(counts: dict[str, object]) -> str:
+    """One line of counters (LinkCounters.as_dict()) for a log: in signed/unsigned, refused by cause."""
+    refused = counts["refused"]
+    assert isinstance(refused, dict)
+    causes = ", ".join(f"{k} {v}" for k, v in refused.items() if v) or "none"
+    return (f"link security: in signed {counts['signed_in']} unsigned {counts['unsigned_in']}, accepted "
+            f"{counts['accepted']}, refused {sum(refused.values())} ({causes}), noise {counts['noise']}, "
+            f"commands denied {counts['denied_commands']}, signed out {counts['signed_out']}")

@@ -1,0 +1,86 @@
+"""The agent's link to its vehicle: one UDP socket connected to the vehicle, through the link-security layer.
+
+`udpout:HOST:PORT` connects the socket to the vehicle's companion port, so the kernel drops every
+datagram from any other source; `udpin:HOST:PORT` listens and connects to the first sender whose
+frame passes the security layer. Every datagram is judged by flock_mav/protocol/link_security.py
+(signature, the vehicle's system id) before it is decoded, and every frame sent is signed there
+on a signed link. The object looks like a mavutil connection to the shell: `mav`, `recv_msg()`,
+`port`, `close()`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import socket
+import time
+from collections import deque
+from typing import Any
+
+from flock_mav.errors import ParameterError
+from flock_mav.protocol import codec
+from flock_mav.protocol.dialect import mavlink
+from flock_mav.protocol.link_security import COMPANION_LINK_ID, LinkSecurity, SysidPolicy
+
+SCHEMES = ("udpout", "udpin")
+
+
+def parse_address(connect: str) -> tuple[str, str, int]:
+    """(scheme, host, port) of `udpout:HOST:PORT` or `udpin:HOST:PORT`; ParameterError otherwise."""
+    scheme, _, rest = connect.partition(":")
+    host, _, port = rest.rpartition(":")
+    if scheme not in SCHEMES or not host or not port.isdigit() or not 0 <= int(port) < 65536:
+        raise ParameterError("--connect", "with this link use udpout:HOST:PORT or udpin:HOST:PORT", connect)
+    return scheme, host, int(port)
+
+
+class CompanionLink:
+    """A connected UDP socket to one vehicle, with its security (signing, accepted system id)."""
+
+    def __init__(self, connect: str, source_system: int, source_component: int, key: bytes | None,
+                 vehicle_sysid: int | None) -> None:
+        scheme, host, port = parse_address(connect)
+        policy = SysidPolicy(enforce=vehicle_sysid is not None, my_gcs=vehicle_sysid or 255, own_sysid=vehicle_sysid)
+        self.security = LinkSecurity(key, COMPANION_LINK_ID, policy, time.time, pin=True, max_peers=1)
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setblocking(False)
+        self.connected = scheme == "udpout"
+        if self.connected:
+            self.sock.connect((host, port))
+        else:
+            self.sock.bind((host, port))
+        self.port = self.sock.fileno()
+        self.mav = mavlink.MAVLink(self, srcSystem=source_system, srcComponent=source_component)
+        self.mav.robust_parsing = True
+        self._inbox: deque[Any] = deque()
+        self.bad_frames = 0
+
+    def write(self, buf: bytes) -> None:
+        """Send one packed frame (pymavlink's `mav.send` calls this), signed on a signed link."""
+        if not self.connected:
+            return  # udpin: nobody paired yet, nobody to send to
+        with contextlib.suppress(OSError):  # the vehicle is not there (yet): UDP drops it, so do we
+            self.sock.send(self.security.outbound(bytes(buf)))
+
+    def recv_msg(self) -> Any:
+        """The next message that passed the security layer, or None if none is waiting."""
+        while not self._inbox:
+            try:
+                data, source = self.sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                return None
+            except OSError:
+                return None  # an ICMP error (no vehicle there yet) surfaced on the socket
+            verdict = self.security.inbound(data, None if self.connected else source)
+            if not verdict.data:
+                continue
+            if not self.connected:
+                self.sock.connect(source)  # paired: from now on the kernel drops every other sender
+                self.connected = True
+            msgs, bad = codec.decode_datagram(self.mav, verdict.data)
+            self.bad_frames += bad
+            self._inbox.extend(msgs)
+        return self._inbox.popleft()
+
+    def close(self) -> None:
+        """Close the socket."""
+        self.sock.close()
