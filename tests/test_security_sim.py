@@ -171,7 +171,7 @@ def test_non_loopback_bind_without_signing_is_refused_unless_insecure():
     assert world_from_mapping({}, bind="0.0.0.0", security=Security(signing_key=bytes(32))).bind == "0.0.0.0"
     assert world_from_mapping({}, bind="127.0.0.2").bind == "127.0.0.2"
     p = subprocess.run([sys.executable, "-m", "sim_vehicle", "--bind", "0.0.0.0", "--duration", "1"],
-                       capture_output=True, text=True, timeout=60)
+                       capture_output=True, text=True, timeout=60, check=False)
     assert p.returncode == 2 and "--insecure" in p.stderr
 
 
@@ -179,5 +179,5 @@ def test_key_files_others_can_read_are_refused_by_the_simulator(tmp_path):
     key_file = write_key(tmp_path / "k")
     key_file.chmod(0o644)
     p = subprocess.run([sys.executable, "-m", "sim_vehicle", "--signing-key", str(key_file), "--duration", "1"],
-                       capture_output=True, text=True, timeout=60)
+                       capture_output=True, text=True, timeout=60, check=False)
     assert p.returncode == 2 and "chmod 600" in p.stderr
