@@ -17,16 +17,19 @@ from flock_mav import procfs
 from flock_mav.mission.run_cmd import evaluate
 from flock_mav.mission.runner import RunState
 from flock_mav.mission.spec import parse_mission
+from flock_mav.protocol.dialect import mavutil_connection
+from flock_mav.protocol.link_security import read_key
 
 FORCE_DISARM_MAGIC = 21196
 """MAV_CMD_COMPONENT_ARM_DISARM param2 that disarms a flying vehicle (ArduPilot's)."""
 
 
-def _force_disarm(port: int, sysid: int) -> str:
-    """Disarm vehicle `sysid` in flight from a second ground station on its ground port; the autopilot's
-    STATUSTEXT about it."""
-    conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=245, source_component=190,
-                                      dialect="ardupilotmega")
+def _force_disarm(port: int, sysid: int, key_file) -> str:
+    """Disarm vehicle `sysid` in flight as the mission's owner: on its (signed) companion link, with the run's
+    key, as another component of the vehicle's own system (a stranger is refused: tests/test_security_*);
+    the autopilot's STATUSTEXT about it."""
+    conn = mavutil_connection(f"udpout:127.0.0.1:{port}", source_system=sysid, source_component=192)
+    conn.setup_signing(read_key(key_file), sign_outgoing=True)
     try:
         deadline = time.monotonic() + 10
         while time.monotonic() < deadline:
@@ -49,9 +52,10 @@ def test_a_vehicle_disarmed_in_flight_is_not_listed_as_landed(tmp_path):
     try:
         run.wait_line("handover to the agents")
         vehicles = run.ready()["vehicles"]
-        said = [_force_disarm(vehicles[1]["ground_port"], vehicles[1]["sysid"])]  # falls mid-mission
+        key = run.out / "signing.key"
+        said = [_force_disarm(vehicles[1]["companion_port"], vehicles[1]["sysid"], key)]  # falls mid-mission
         run.wait_line("mission over: landing")
-        said.append(_force_disarm(vehicles[2]["ground_port"], vehicles[2]["sysid"]))  # falls while landing
+        said.append(_force_disarm(vehicles[2]["companion_port"], vehicles[2]["sysid"], key))  # falls while landing
         assert all("in flight" in text for text in said), said  # both were flying when disarmed
         run.wait(120)
         summary = json.loads((run.out / "summary.json").read_text())
