@@ -26,7 +26,8 @@ from flock_mav.lifeline import Lifeline
 from flock_mav.procfs import cpu_s
 from flock_mav.protocol import codec
 from flock_mav.protocol.dialect import mavlink as M
-from sim_vehicle.config import Schedule, SimConfig
+from flock_mav.protocol.link_security import Signer, key_from_passphrase
+from sim_vehicle.config import Schedule, Security, SimConfig
 from sim_vehicle.sim import Simulation
 from sim_vehicle.testing import SimProcess
 
@@ -43,22 +44,37 @@ def _setpoint(ch: codec.Channel, sysid: int, t_s: float, i: int) -> bytes:
     )  # fmt: skip
 
 
-def sink_run(n: int, sim_s: float, activations: bool) -> tuple[float, float, int]:
-    """(real-time factor, CPU share of one core, frames sent per sim second) into a sink."""
+def sink_run(n: int, sim_s: float, activations: bool, signed: str | None = None) -> tuple[float, float, int]:
+    """(real-time factor, CPU share of one core, frames sent per sim second) into a sink.
+
+    signed None: setpoints go straight to the decoder (the figures in the README); "none", "companion" or
+    "all": through each link's security first (link_security.py), with no link signed, the companion
+    links only (what `flock-mav run` does: MAVSDK's ground links cannot sign) or every link.
+    """
     sched = Schedule(rate_hz=2.0, require_agent=not activations)
-    cfg = SimConfig(count=n, start="hover", speedup=math.inf, schedule=sched, spacing_m=6.0)
+    security = Security(signing_key=key_from_passphrase("benchmark") if signed in ("companion", "all") else None,
+                        unsigned_ground=signed == "companion")
+    cfg = SimConfig(count=n, start="hover", speedup=math.inf, schedule=sched, spacing_m=6.0, security=security)
     sim = Simulation(cfg, sink=True)
     gcs = codec.Channel(255, 190)
+    signer = Signer(security.signing_key, 0, time.time) if signed == "all" else None
     core = sim.core
     frames = round(sim_s * 1e6 / core.frame_us)
     every = round(SETPOINT_EVERY_S * 1e6 / core.frame_us)
-    # the ground station's side is encoded before the clock starts: only the simulator is timed
+    # the ground station's side is encoded (and signed) before the clock starts: only the simulator is timed
     script = {k: [_setpoint(gcs, int(core.sysids[i]), k * core.frame_us / 1e6, i) for i in range(n)]
               for k in range(0, frames, every)}  # fmt: skip
+    if signer is not None:
+        script = {k: [signer.sign(d) for d in ds] for k, ds in script.items()}
+    station = ("127.0.0.1", 14550)
     wall0, cpu0 = time.perf_counter(), time.process_time()
     for k in range(frames):
         for i, datagram in enumerate(script.get(k, ())):
-            sim._datagram(i, 0, datagram)
+            if signed is None:
+                sim._datagram(i, 0, datagram)
+            else:
+                for d in sim.ports[i][0].deliver(datagram, station):
+                    sim._datagram(i, 0, d)
         sim.frame()
     wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
     sent = sum(port.frames for pair in sim.ports for port in pair)
@@ -149,10 +165,30 @@ def udp_run(n: int, wall_s: float) -> dict[str, float]:
     }
 
 
+def signing_cost(sim_s: float, n: int = 100, repeats: int = 3) -> None:
+    """N vehicles into a sink, every link's security on, no link, the companion links or all signed in turn."""
+    print(f"load average before: {os.getloadavg()[0]:.2f}; N = {n} into a sink, {sim_s:g} sim s per run")
+    print(f"{'run':>4} {'signed':>10} {'real-time x':>12} {'CPU':>6} {'sim s/CPU s':>12} {'frames/sim s':>13}")
+    best: dict[str, float] = {}
+    modes = ("none", "companion", "all")
+    for r in range(repeats):
+        for signed in modes:
+            rtf, cpu, fps = sink_run(n, sim_s, False, signed)
+            best[signed] = max(best.get(signed, 0.0), rtf / cpu)
+            print(f"{r + 1:>4} {signed:>10} {rtf:>12.1f} {cpu:>6.0%} {rtf / cpu:>12.1f} {fps:>13,}")
+    print(f"load average after: {os.getloadavg()[0]:.2f}; best sim s per CPU s: "
+          + ", ".join(f"{m} {best[m]:.1f} ({best[m] / best['none'] - 1:+.1%})" for m in modes))
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help="shorter runs (less precise)")
+    p.add_argument("--signing", action="store_true", help="only the signing cost: N = 100 into a sink, unsigned "
+                   "and signed links alternately, three runs each")
     args = p.parse_args()
+    if args.signing:
+        signing_cost(10.0 if args.quick else 20.0)
+        return
     sizes = (10, 100, 300)
     print(f"machine: {os.cpu_count()} cores; python {sys.version.split()[0]}")
     print(f"load average before: {os.getloadavg()[0]:.2f} (other work on the machine slows every figure)")

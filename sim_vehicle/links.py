@@ -24,6 +24,8 @@ from sim_vehicle.core import TELEMETRY
 
 MAX_PEERS = 8
 _COMMAND_ACK = codec.spec("COMMAND_ACK")
+SIGNER_CLOCK_EVERY = 16
+"""A vehicle link's signer reads the wall clock once per 16 frames (links send 20 or more a second)."""
 
 
 class PortInUseError(FlockMavError):
@@ -181,7 +183,8 @@ def security_for(signing_key: bytes | None, unsigned_ground: bool, policy: Sysid
 
     ground = link == LINK_GROUND
     key = None if ground and unsigned_ground else signing_key
-    return LinkSecurity(key, link, policy, clock_s, pin=ground and unsigned_ground and signing_key is not None)
+    return LinkSecurity(key, link, policy, clock_s, pin=ground and unsigned_ground and signing_key is not None,
+                        clock_every=SIGNER_CLOCK_EVERY)
 
 
 BUNDLE_BYTES = 1200
@@ -206,6 +209,7 @@ class LinkPort:
         self.clock_us = clock_us
         self.security = security
         """The link's signing, accepted ids and pairing (None: the swarm radio's ports, which have none)."""
+        self._signer = security.signer if security is not None else None
         self.top: Link = endpoint
         self._bundle: list[bytes] = []
         self._bundle_bytes = 0
@@ -243,12 +247,14 @@ class LinkPort:
     def _frame(self, spec: codec.MessageSpec, payload: bytes) -> bytes:
         """One MAVLink frame on this link's channel (its next sequence number)."""
         ch = self.channel
-        frame = codec.frame(spec, payload, ch.seq, ch.sysid, ch.compid)
         ch.seq = (ch.seq + 1) & 0xFF
         self.frames += 1
-        if self.security is not None and self.security.signer is not None:
-            return self.security.outbound(frame)
-        return frame
+        signer = self._signer
+        if signer is None:
+            return codec.frame(spec, payload, (ch.seq - 1) & 0xFF, ch.sysid, ch.compid)
+        self.security.counters.signed_out += 1  # type: ignore[union-attr]
+        return signer.append(codec.frame(spec, payload, (ch.seq - 1) & 0xFF, ch.sysid, ch.compid,
+                                         codec.INCOMPAT_SIGNED))
 
     def send(self, kind: int, spec: codec.MessageSpec, payload: bytes) -> None:
         frame = self._frame(spec, payload)

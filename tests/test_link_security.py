@@ -203,3 +203,24 @@ def test_bad_keys_and_frames_are_refused_clearly():
     s = ls.Signer(KEY, 0, Clock())
     with pytest.raises(ValueError, match="unsigned MAVLink 2"):
         s.sign(s.sign(unsigned()))
+
+
+def test_a_busy_signer_reads_its_clock_every_few_frames_and_never_goes_back():
+    clock = Clock()
+    s = ls.Signer(KEY, 0, clock, clock_every=4)
+    stamps = []
+    for _ in range(8):
+        stamps.append(int.from_bytes(s.sign(unsigned())[-12:-6], "little"))
+        clock.t += 1.0
+    base = ls.timestamp_of(NOW_S)
+    assert stamps[:4] == [base, base + 1, base + 2, base + 3]
+    assert stamps[4] == ls.timestamp_of(NOW_S + 4.0) and stamps == sorted(set(stamps))
+    clock.t = NOW_S - 3600  # a clock stepped back: timestamps still increase
+    assert int.from_bytes(s.sign(unsigned())[-12:-6], "little") > stamps[-1]
+
+
+def test_the_fast_path_equals_signing_a_whole_frame():
+    a, b = ls.Signer(KEY, 1, Clock()), ls.Signer(KEY, 1, Clock())
+    msg = codec.spec("HEARTBEAT")
+    body = codec.payload(msg, {"type": 2, "autopilot": 3})
+    assert a.append(codec.frame(msg, body, 7, 3, 1, codec.INCOMPAT_SIGNED)) == b.sign(codec.frame(msg, body, 7, 3, 1))

@@ -102,10 +102,12 @@ def spec(name: str) -> MessageSpec:
     )
 
 
-def frame(msg: MessageSpec, payload: bytes, seq: int, sysid: int, compid: int) -> bytes:
-    """One MAVLink 2 frame carrying `payload` (untruncated; trailing zeros are cut here)."""
+def frame(msg: MessageSpec, payload: bytes, seq: int, sysid: int, compid: int, incompat: int = 0) -> bytes:
+    """One MAVLink 2 frame carrying `payload` (untruncated; trailing zeros are cut here). `incompat`
+    INCOMPAT_SIGNED: the header says a signature follows (link_security.Signer.append adds it)."""
     body = payload.rstrip(b"\0") or b"\0"
-    head_body = _HEADER_AFTER_STX.pack(len(body), 0, 0, seq & 0xFF, sysid, compid, msg.id_low, msg.id_high) + body
+    head_body = _HEADER_AFTER_STX.pack(len(body), incompat, 0, seq & 0xFF, sysid, compid, msg.id_low,
+                                       msg.id_high) + body
     return b"\xfd" + head_body + _CRC.pack(_mcrf4xx(head_body + msg.crc_extra_byte))
 
 

@@ -211,23 +211,47 @@ def split_frames(datagram: bytes) -> list[bytes]:
 class Signer:
     """Signs outgoing MAVLink 2 frames for one (link id, key), its timestamps strictly increasing."""
 
-    def __init__(self, key: bytes, link_id: int, clock_s: Callable[[], float]) -> None:
+    def __init__(self, key: bytes, link_id: int, clock_s: Callable[[], float], clock_every: int = 1) -> None:
+        """clock_every: read the clock once per this many frames, counting on by one in between (a busy
+        link's saving: at 20 frames/s, 16 keeps its timestamps within 0.8 s of the clock)."""
         if len(key) != SECRET_LEN:
             raise ValueError(f"a signing key is {SECRET_LEN} bytes, not {len(key)}")
         if not 0 <= link_id <= 255:
             raise ValueError(f"link id must be within [0, 255], not {link_id}")
+        if clock_every < 1:
+            raise ValueError(f"clock_every must be >= 1, not {clock_every}")
         self._hash = hashlib.sha256(key)
         self._link_id = bytes((link_id,))
         self.clock_s = clock_s
         self.timestamp = 0
+        self.clock_every = clock_every
+        self._count = clock_every - 1
 
     def next_timestamp(self) -> int:
-        """The timestamp of the next frame: the clock's, or one more than the last if the clock lags."""
-        ts = timestamp_of(self.clock_s())
-        if ts <= self.timestamp:
-            ts = self.timestamp + 1
+        """The timestamp of the next frame: one more than the last, caught up with the clock every
+        `clock_every` frames (and at the first), so it stays strictly increasing and near real time."""
+        ts = self.timestamp + 1
+        self._count += 1
+        if self._count >= self.clock_every:
+            self._count = 0
+            now = timestamp_of(self.clock_s())
+            ts = max(ts, now)
         self.timestamp = ts
         return ts
+
+    def append(self, frame: bytes) -> bytes:
+        """A frame framed with the signed flag already set (codec.frame(..., incompat=INCOMPAT_SIGNED)),
+        with its signature block added: the fast path of the simulator's links."""
+        ts = self.timestamp + 1  # next_timestamp(), inlined: this is the simulator's hot path
+        self._count += 1
+        if self._count >= self.clock_every:
+            self._count = 0
+            ts = max(ts, timestamp_of(self.clock_s()))
+        self.timestamp = ts
+        body = frame + self._link_id + ts.to_bytes(6, "little")
+        h = self._hash.copy()
+        h.update(body)
+        return body + h.digest()[:6]
 
     def sign(self, frame: bytes) -> bytes:
         """The signed copy of one unsigned MAVLink 2 frame (flag set, CRC recomputed, 13 bytes added)."""
@@ -238,11 +262,7 @@ class Signer:
             raise ValueError("a frame of a message our dialect lacks cannot be signed")
         end = 10 + frame[1]
         head = b"%c%c%s" % (frame[1], frame[2] | 0x01, frame[3:end])
-        body = b"\xfd%s%s%s%s" % (head, _CRC.pack(_mcrf4xx(head + extra)), self._link_id,
-                                  _TS.pack(self.next_timestamp())[:6])
-        h = self._hash.copy()
-        h.update(body)
-        return body + h.digest()[:6]
+        return self.append(b"\xfd%s%s" % (head, _CRC.pack(_mcrf4xx(head + extra))))
 
     def sign_datagram(self, datagram: bytes) -> bytes:
         """Sign every frame of a datagram (several frames to a datagram are kept together)."""
@@ -291,8 +311,8 @@ class LinkSecurity:
     """
 
     def __init__(self, key: bytes | None, link_id: int, policy: SysidPolicy, clock_s: Callable[[], float],
-                 pin: bool = False, max_peers: int = MAX_PEERS) -> None:
-        self.signer = Signer(key, link_id, clock_s) if key is not None else None
+                 pin: bool = False, max_peers: int = MAX_PEERS, clock_every: int = 1) -> None:
+        self.signer = Signer(key, link_id, clock_s, clock_every) if key is not None else None
         self.verifier = Verifier(key, clock_s) if key is not None else None
         self.policy = policy
         self.clock_s = clock_s
