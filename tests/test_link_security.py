@@ -224,3 +224,20 @@ def test_the_fast_path_equals_signing_a_whole_frame():
     msg = codec.spec("HEARTBEAT")
     body = codec.payload(msg, {"type": 2, "autopilot": 3})
     assert a.append(codec.frame(msg, body, 7, 3, 1, codec.INCOMPAT_SIGNED)) == b.sign(codec.frame(msg, body, 7, 3, 1))
+
+
+def test_review_counts_signed_frames_and_reads_the_runs_refusals():
+    import numpy as np
+
+    from flock_mav.review.link_security import run_refusals, signed_mask
+
+    frames = [unsigned(), ls.Signer(KEY, 0, Clock()).sign(unsigned())]
+    data = b"".join(frames)
+    mask = signed_mask(data, np.array([10, len(frames[0]) + 10]), np.array([2, 2]))
+    assert mask.tolist() == [False, True]
+    summary = {"final_status": {"link_security": ls.LinkCounters(refused={**dict.fromkeys(ls.CAUSES, 0),
+                                                                           "replayed": 2, "sysid": 1}).as_dict(),
+                                "control_refused": 3}}
+    got = run_refusals(summary)
+    assert got is not None and got["refused_total"] == 3 and got["control_requests_refused"] == 3
+    assert run_refusals({"final_status": {}}) is None and run_refusals(None) is None

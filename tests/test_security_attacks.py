@@ -156,6 +156,12 @@ def test_every_attack_of_issue_14_is_refused_and_counted_and_the_mission_still_p
         stop = json.loads((run.out / "agents" / f"agent{i:03d}.jsonl").read_text().splitlines()[-1])
         assert stop["link_security"]["refused"] == dict.fromkeys(stop["link_security"]["refused"], 0)
         assert stop["setpoints"] == stop["activations"] > 0
+    # review's link health: companion links all signed, ground links (MAVSDK) all unsigned
+    links = json.loads((run.out / "metrics.json").read_text())["runs"][0]["links"]
+    assert len(links) == 6
+    for link in links:
+        expected = link["messages"] if "companion" in link["path"] else 0
+        assert link["messages"] > 0 and link["signed"] == expected, link["path"]
     # no vehicle ever went 25 m north: the spoofed setpoints and snapshots moved nothing
     conn = mavutil.mavlink_connection(str(run.out / "world.tlog"), dialect="ardupilotmega")
     first: dict[int, int] = {}

@@ -24,6 +24,7 @@ from flock_mav.metrics import formation as form
 from flock_mav.metrics import link_health, motion, safety
 from flock_mav.metrics import perception as perc
 from flock_mav.metrics import schedule_audit as sched
+from flock_mav.review.link_security import run_refusals
 from flock_mav.review.record import RunRecord
 
 REVIEW_FORMAT = "flock-mav-review"
@@ -460,7 +461,8 @@ def review(record: RunRecord, options: ReviewOptions | None = None) -> Review:
     moves = _moves(record)
     links = []
     for link in record.links:
-        links.append({"path": link.path, "messages": int(len(link.msgid)),
+        signed = None if link.signed is None else int(link.signed.sum())
+        links.append({"path": link.path, "messages": int(len(link.msgid)), "signed": signed,
                       "by_type": link_health.messages_by_type(link.msgid, link.names),
                       "senders": link_health.sender_health(link.t_s, link.sysid, link.compid, link.msgid, link.seq,
                                                            opts.heartbeat_gap_s)})
@@ -481,6 +483,7 @@ def review(record: RunRecord, options: ReviewOptions | None = None) -> Review:
         "motion": _motion(record, opts, moves, grid, frames),
         "flocking": _flocking(record, grid, frames, opts),
         "links": links,
+        "link_security": run_refusals((record.summary or {}).get("run_summary")),
         "perception": _perception(record, opts, det_series.get("mistakes", [])),
     }
     series = {"t": grid, "frames": frames, "separation": sep, "clearance": clr, "formation": form_series,

@@ -27,6 +27,7 @@ from flock_mav.errors import PeerError
 from flock_mav.protocol.geodesy import GeoPoint, TangentPlane
 from flock_mav.protocol.identity import AGENT_COMPID, GCS_SYSID, truth_index
 from flock_mav.protocol.units import e7_to_deg
+from flock_mav.review.link_security import signed_mask
 from flock_mav.review.record import Activation, Collision, Corruption, Crash, LinkLog, RunRecord, SourceNote, Track
 from flock_mav.review.tlog import TlogScan, own_dialect
 
@@ -162,7 +163,8 @@ def tracks_from_scans(scans: list[TlogScan], t0_us: int, plane: TangentPlane | N
 
 def link_of(s: TlogScan, t0_us: int) -> LinkLog:
     """The scan's frames as one link's log (for link health)."""
-    return LinkLog(s.path, (s.t_us - t0_us) / 1e6, s.sysid, s.compid, s.msgid, s.seq, s.names())
+    return LinkLog(s.path, (s.t_us - t0_us) / 1e6, s.sysid, s.compid, s.msgid, s.seq, s.names(),
+                   signed_mask(s.data, s.payload_at, s.version))
 
 
 @dataclass

@@ -96,6 +96,8 @@ class LinkLog:
     msgid: np.ndarray
     seq: np.ndarray
     names: dict[int, str]
+    signed: np.ndarray | None = None
+    """Per frame: MAVLink 2 signed (None: not known)."""
 
 
 @dataclass(frozen=True)

@@ -166,6 +166,8 @@ def rows(m: dict[str, Any]) -> list[Row]:
         out.append((s, "file", Path(link["path"]).name))
         lost = sum(x["lost"] for x in senders)
         out.append((s, "messages", f"{link['messages']} from {len(senders)} senders, {lost} lost (sequence gaps)"))
+        if link.get("signed") is not None:
+            out.append((s, "signed / unsigned", f"{link['signed']} / {link['messages'] - link['signed']}"))
         top = ", ".join(f"{k} {v}" for k, v in list(link["by_type"].items())[:4])
         out.append((s, "most frequent", top))
         hb = [x for x in senders if x["heartbeats"] >= 2]
@@ -174,6 +176,13 @@ def rows(m: dict[str, Any]) -> list[Row]:
             ended = _num(worst["heartbeat_max_gap_at_s"], "s")
             out.append((s, "longest heartbeat gap",
                         f"{_num(worst['heartbeat_max_gap_s'], 's')} (sysid {worst['sysid']}, ended at {ended})"))
+    sec = m.get("link_security")
+    if sec:
+        causes = ", ".join(f"{k} {v}" for k, v in sec["refused"].items() if v) or "none"
+        out.append(("link security", "frames refused", f"{sec['refused_total']} ({causes})"))
+        out.append(("link security", "noise, commands denied, control refused",
+                    f"{sec['noise_datagrams']} datagrams, {sec['commands_denied']}, "
+                    f"{sec['control_requests_refused']} requests"))
     return out
 
 
