@@ -47,6 +47,10 @@ TABLE: tuple[ParamSpec, ...] = (
     ParamSpec("FENCE_ENABLE", 1, INT8, 0, 1, "reject GUIDED targets outside the fence"),
     ParamSpec("FENCE_RADIUS", 1000, REAL32, 30, 10000, "fence radius about home (m)"),
     ParamSpec("FENCE_ALT_MAX", 120, REAL32, 10, 1000, "fence ceiling above home (m)"),
+    ParamSpec("SYSID_ENFORCE", 0, INT8, 0, 1, "take frames only from SYSID_MYGCS and own system id (set by "
+              "--sysid-enforce; read-only here)", read_only=True),
+    ParamSpec("SYSID_MYGCS", 255, INT16, 1, 255, "the ground station's system id (set by --sysid-mygcs; "
+              "read-only here)", read_only=True),
 )
 INDEX = {p.name: k for k, p in enumerate(TABLE)}
 

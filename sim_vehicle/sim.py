@@ -66,6 +66,8 @@ class Simulation:
         self.config = config
         self.core = SimCore(config, time.time_ns() // 1000 if epoch_us is None else epoch_us)
         core = self.core
+        core.params.column("SYSID_ENFORCE")[:] = int(config.security.sysid_enforce)  # what the links enforce
+        core.params.column("SYSID_MYGCS")[:] = config.security.sysid_mygcs
         self.sel = selectors.DefaultSelector()
         self._parser = parser()
         self._endpoints: list[list[UdpEndpoint | SinkEndpoint]] = []

@@ -181,3 +181,21 @@ def test_key_files_others_can_read_are_refused_by_the_simulator(tmp_path):
     p = subprocess.run([sys.executable, "-m", "sim_vehicle", "--signing-key", str(key_file), "--duration", "1"],
                        capture_output=True, text=True, timeout=60, check=False)
     assert p.returncode == 2 and "chmod 600" in p.stderr
+
+
+def test_sysid_enforce_and_mygcs_are_parameters_a_station_can_read(sim, secrets):
+    key_file, _ = secrets
+    c = gcs(sim.ground_port(0), read_key(key_file))
+    try:
+        assert hello_until_heartbeat(c) is not None
+        got = {}
+        for name in ("SYSID_ENFORCE", "SYSID_MYGCS"):
+            c.mav.param_request_read_send(1, 1, name.encode(), -1)
+            deadline = time.monotonic() + 3
+            while name not in got and time.monotonic() < deadline:
+                m = c.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.3)
+                if m is not None and m.param_id == name:
+                    got[name] = m.param_value
+        assert got == {"SYSID_ENFORCE": 1.0, "SYSID_MYGCS": 255.0}
+    finally:
+        c.close()
