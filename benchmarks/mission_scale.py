@@ -20,10 +20,14 @@ from pathlib import Path
 from flock_mav.mission.control import SimControl
 from flock_mav.mission.processes import Supervisor
 from flock_mav.procfs import cpu_s, rss_mb
+from flock_mav.protocol.link_security import write_key
 
 RATE_HZ = 10.0
-def fly(n: int, seconds: float, lockstep: bool = False, telemetry: bool = False) -> dict[str, float]:
+def fly(n: int, seconds: float, lockstep: bool = False, telemetry: bool = False,
+        signed: bool = False) -> dict[str, float]:
     """Start a simulator and n agents, let them flock `seconds` of wall time, measure, stop all.
+
+    `signed`: every link signed with one key, SYSID_ENFORCE on (docs/security.md), as a signing-cost check.
 
     `telemetry`: the agents see their neighbours through the swarm radio's GLOBAL_POSITION_INT (10 Hz)
     and Look at the simulator's FLOCK_LOOK (benchmarks/telemetry_scale.py)."""
@@ -39,6 +43,8 @@ def fly(n: int, seconds: float, lockstep: bool = False, telemetry: bool = False)
         argv = [sys.executable, "-m", "sim_vehicle", "--world", str(world), "--base-port", "0",
                 "--ready-file", str(d / "ready.json")]
         argv += ["--lockstep"] if lockstep else ["--speedup", "1"]
+        key = ["--signing-key", str(write_key(d / "signing.key"))] if signed else []
+        argv += [*key, "--sysid-enforce"] if signed else []
         sim = sup.start("sim", argv, d / "sim.log")
         try:
             while not (d / "ready.json").exists():
@@ -52,7 +58,7 @@ def fly(n: int, seconds: float, lockstep: bool = False, telemetry: bool = False)
                 sys.executable, "-m", "flock_mav.agent", "--connect", f"udpout:127.0.0.1:{v['companion_port']}",
                 "--algorithm", "ft", "--params-json", params, "--altitude", "10", "--sysid", str(v["sysid"]),
                 *(["--perception", "telemetry", "--swarm", f"udpout:127.0.0.1:{v['swarm_port']}"] if telemetry
-                  else [])],
+                  else []), *key],
                 d / f"agent{v['index']}.log") for v in ready["vehicles"]]
             control = SimControl(int(ready["control_port"]))
             t_start = time.monotonic()
@@ -88,15 +94,21 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seconds", type=float, default=15.0)
     p.add_argument("--sizes", default="10,30,100")
+    p.add_argument("--signing", action="store_true", help="each size unsigned then signed (the signing cost); "
+                   "no lockstep run")
     args = p.parse_args()
-    print(f"{'N':>4} {'real-time':>10} {'act/s':>8} {'asked/s':>8} {'agent CPU':>10} {'agent RSS':>10} "
+    print(f"{'N':>4} {'links':>9} {'real-time':>10} {'act/s':>8} {'asked/s':>8} {'agent CPU':>10} {'agent RSS':>10} "
           f"{'sim CPU':>8} {'start-up':>9}")
-    for n in (int(x) for x in args.sizes.split(",")):
-        r = fly(n, args.seconds)
-        print(f"{n:>4} {r['realtime_factor']:>9.2f}x {r['activations_per_s']:>8.1f} {r['asked_per_s']:>8.1f} "
+    modes = (False, True) if args.signing else (False,)
+    for n, signed in ((int(x), s) for x in args.sizes.split(",") for s in modes):
+        r = fly(n, args.seconds, signed=signed)
+        print(f"{n:>4} {'signed' if signed else 'unsigned':>9} {r['realtime_factor']:>9.2f}x "
+              f"{r['activations_per_s']:>8.1f} {r['asked_per_s']:>8.1f} "
               f"{100 * r['agent_cpu_share']:>9.1f}% {r['agent_rss_mb']:>8.1f}MB {100 * r['sim_cpu_share']:>7.1f}% "
               f"{r['startup_s']:>8.1f}s",
               flush=True)
+    if args.signing:
+        return
     r = fly(20, args.seconds, lockstep=True)
     print(f"lockstep, 20 agents: {r['realtime_factor']:.2f} sim s per wall s, "
           f"{r['activations_per_s']:.1f} activations/s, agent CPU {100 * r['agent_cpu_share']:.1f}% each")

@@ -18,6 +18,7 @@ from sim_vehicle.config import (
     SCHEDULES,
     Security,
     SimConfig,
+    is_loopback,
     load_world,
     world_from_mapping,
 )
@@ -174,6 +175,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"sim-vehicle: error: {exc}", file=sys.stderr)
         return 2
     from sim_vehicle.sim import Simulation, write_ready_file
+
+    sec = cfg.security
+    if not is_loopback(cfg.bind) and (sec.signing_key is None or sec.unsigned_ground):
+        what = "every link is unsigned" if sec.signing_key is None else "the ground links are unsigned"
+        print(f"sim-vehicle: warning: bound to {cfg.bind} and {what}: anyone on that network who can send from "
+              "(or forge) a paired station's address can fly the vehicles (docs/security.md)", file=sys.stderr)
 
     try:
         sim = Simulation(cfg)
