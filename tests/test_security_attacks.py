@@ -152,6 +152,9 @@ def test_every_attack_of_issue_14_is_refused_and_counted_and_the_mission_still_p
     assert r["unsigned"] >= 1 and r["bad_signature"] >= 1 and r["replayed"] >= len(replayed), sec
     assert r["sysid"] >= 2 and r["unpaired"] >= 1 and sec["noise"] >= 50 and sec["denied_commands"] >= 1, sec
     assert final["control_refused"] >= 2
+    fig = summary["figures"]
+    assert fig["frames_refused"] == sum(r.values()) and fig["control_requests_refused"] == final["control_refused"]
+    assert set(fig["frames_refused_by_cause"]) == {k for k, v in r.items() if v}
     for i in range(3):
         stop = json.loads((run.out / "agents" / f"agent{i:03d}.jsonl").read_text().splitlines()[-1])
         assert stop["link_security"]["refused"] == dict.fromkeys(stop["link_security"]["refused"], 0)

@@ -151,6 +151,7 @@ def figures(m: Mission, state: RunState, reviewed: Any | None) -> dict[str, Any]
     det = met.get("detection") or {}
     sched = met.get("schedule") or {}
     sep = ((met.get("safety") or {}).get("min_separation") or {}).get("distance_m")
+    causes = _refused(last)
     return {
         "assumed_k": m.schedule.k,
         "realized_k_simulator": last.get("realized_k"),
@@ -165,7 +166,18 @@ def figures(m: Mission, state: RunState, reviewed: Any | None) -> dict[str, Any]
         "min_separation_m": None if sep is None else round(sep, 3),
         "formation_error_final_m": (met.get("formation") or {}).get("max_target_error_final_m"),
         "formation_turns_cw": formation_turns(reviewed),
+        "frames_refused": None if causes is None else sum(causes.values()),
+        "frames_refused_by_cause": causes or None,
+        "control_requests_refused": last.get("control_refused"),
     }
+
+
+def _refused(status: dict[str, Any]) -> dict[str, int] | None:
+    """The simulator's refused frames by cause (only the causes seen), None if it reported none."""
+    sec = status.get("link_security")
+    if not isinstance(sec, dict):
+        return None
+    return {k: v for k, v in sec.get("refused", {}).items() if v}
 
 
 def summary_document(m: Mission, state: RunState, reviewed: Any | None = None) -> dict[str, Any]:
