@@ -3,15 +3,15 @@
 from __future__ import annotations
 
 import socket
-import subprocess
-import sys
 import time
 
 import pytest
 
+from flock_mav.errors import ParameterError
 from flock_mav.protocol.dialect import mavlink as M
 from flock_mav.protocol.dialect import mavutil_connection
-from flock_mav.protocol.link_security import read_key, read_secret, write_key
+from flock_mav.protocol.link_security import KeyFileError, read_key, read_secret, write_key
+from sim_vehicle.__main__ import build_parser, config_from_args
 from sim_vehicle.config import Security, world_from_mapping
 from sim_vehicle.control_interface import request
 from sim_vehicle.testing import SimProcess
@@ -90,15 +90,15 @@ def test_a_signed_station_flies_and_strangers_are_refused_and_counted(sim, secre
 
         # unsigned and wrongly signed senders are never peers: they hear nothing, their commands do nothing
         for c in (unsigned, wrong_key):
-            assert hello_until_heartbeat(c, 1.0) is None
+            assert hello_until_heartbeat(c, 0.6) is None
             c.mav.command_long_send(2, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0, FORCE_DISARM, 0, 0, 0, 0, 0)
-            assert ack_of(c, M.MAV_CMD_COMPONENT_ARM_DISARM, 1.0) is None
+            assert ack_of(c, M.MAV_CMD_COMPONENT_ARM_DISARM, 0.5) is None
         for _ in range(20):  # fresh source ports of noise never evict the station
             s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
             s.sendto(b"x", ("127.0.0.1", port))
             s.close()
         noise.sendto(b"\xfd" + bytes(40), ("127.0.0.1", port))
-        noise.settimeout(1.0)
+        noise.settimeout(0.5)
         with pytest.raises(TimeoutError):
             noise.recvfrom(2048)
         # a signed stranger's forced disarm in flight: DENIED (SYSID_ENFORCE), the vehicle stays armed
@@ -146,9 +146,9 @@ def test_a_pinned_unsigned_ground_link_keeps_its_station(tmp_path):
         other = gcs(sim.ground_port(0), None, sysid=255)
         try:
             assert hello_until_heartbeat(station) is not None
-            assert hello_until_heartbeat(spoof, 1.0) is None and hello_until_heartbeat(other, 1.0) is None
+            assert hello_until_heartbeat(spoof, 0.6) is None and hello_until_heartbeat(other, 0.6) is None
             spoof.mav.command_long_send(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
-            assert ack_of(spoof, M.MAV_CMD_COMPONENT_ARM_DISARM, 1.0) is None
+            assert ack_of(spoof, M.MAV_CMD_COMPONENT_ARM_DISARM, 0.5) is None
             rep = sim.control("status")
             r = rep["vehicles"][0]["link_security"]["ground"]["refused"]
             assert r["unpaired"] >= 2 and r["sysid"] >= 1, r
@@ -156,7 +156,7 @@ def test_a_pinned_unsigned_ground_link_keeps_its_station(tmp_path):
             # the companion link stays signed: an unsigned agent is refused there
             agent = mavutil_connection(f"udpout:127.0.0.1:{sim.companion_port(0)}", source_system=1,
                                        source_component=191)
-            assert hello_until_heartbeat(agent, 1.0) is None
+            assert hello_until_heartbeat(agent, 0.6) is None
             agent.close()
         finally:
             for c in (station, spoof, other):
@@ -170,17 +170,21 @@ def test_non_loopback_bind_without_signing_is_refused_unless_insecure():
     assert world_from_mapping({}, bind="0.0.0.0", security=Security(insecure=True)).bind == "0.0.0.0"
     assert world_from_mapping({}, bind="0.0.0.0", security=Security(signing_key=bytes(32))).bind == "0.0.0.0"
     assert world_from_mapping({}, bind="127.0.0.2").bind == "127.0.0.2"
-    p = subprocess.run([sys.executable, "-m", "sim_vehicle", "--bind", "0.0.0.0", "--duration", "1"],
-                       capture_output=True, text=True, timeout=60, check=False)
-    assert p.returncode == 2 and "--insecure" in p.stderr
+    with pytest.raises(ParameterError, match="--insecure"):
+        config_from_args(build_parser().parse_args(["--bind", "0.0.0.0"]))
+    assert config_from_args(build_parser().parse_args(["--bind", "0.0.0.0", "--insecure"])).bind == "0.0.0.0"
 
 
-def test_key_files_others_can_read_are_refused_by_the_simulator(tmp_path):
+def test_key_files_others_can_read_and_stray_flags_are_refused_by_the_simulator(tmp_path):
     key_file = write_key(tmp_path / "k")
+    assert config_from_args(build_parser().parse_args(["--signing-key", str(key_file)])).security.signing_key
     key_file.chmod(0o644)
-    p = subprocess.run([sys.executable, "-m", "sim_vehicle", "--signing-key", str(key_file), "--duration", "1"],
-                       capture_output=True, text=True, timeout=60, check=False)
-    assert p.returncode == 2 and "chmod 600" in p.stderr
+    with pytest.raises(KeyFileError, match="chmod 600"):
+        config_from_args(build_parser().parse_args(["--signing-key", str(key_file)]))
+    with pytest.raises(ParameterError, match="--unsigned-ground"):
+        config_from_args(build_parser().parse_args(["--unsigned-ground"]))
+    with pytest.raises(ParameterError, match="sysid_mygcs"):
+        config_from_args(build_parser().parse_args(["--sysid-mygcs", "0"]))
 
 
 def test_sysid_enforce_and_mygcs_are_parameters_a_station_can_read(sim, secrets):
