@@ -26,7 +26,7 @@ from flock_mav.errors import ParameterError
 from flock_mav.protocol import codec
 from flock_mav.protocol.dialect import mavlink, parser
 from flock_mav.protocol.identity import AGENT_COMPID, AUTOPILOT_COMPID
-from flock_mav.protocol.link_security import SysidPolicy, totals
+from flock_mav.protocol.link_security import SWARM_LINK_ID, LinkSecurity, SysidPolicy, totals
 from flock_mav.protocol.link_security import summary_line as security_line
 from flock_mav.protocol.modes import mode_name
 from flock_mav.protocol.ports import LOCALHOST, companion_port, control_port, ground_port, swarm_port
@@ -72,6 +72,8 @@ class Simulation:
         self._parser = parser()
         self._endpoints: list[list[UdpEndpoint | SinkEndpoint]] = []
         self._swarm: list[UdpEndpoint | SinkEndpoint] = []
+        self._swarm_security: list[LinkSecurity] = []
+        """Each swarm endpoint's pairing: who the radio streams that vehicle's fixes to."""
         """Each vehicle's swarm endpoint (telemetry perception): the radio's fixes for its agent."""
         self.ports: list[list[LinkPort]] = []
         self._writers: list[TlogWriter] = []
@@ -156,6 +158,9 @@ class Simulation:
             port = swarm_port(c.base_port, i) if c.base_port else 0
             ep = UdpEndpoint(c.bind, port, f"vehicle {i} swarm link")
             self.sel.register(ep.sock, selectors.EVENT_READ, ("swarm", i))
+        sec = c.security  # the radio's fixes go only to agents that paired (with the key, if the run has one)
+        self._swarm_security.append(LinkSecurity(sec.signing_key, SWARM_LINK_ID, SysidPolicy(
+            sec.sysid_enforce, sec.sysid_mygcs, int(self.core.sysids[i])), time.time))
         if c.link_tlog_dir is not None:
             w = TlogWriter(Path(c.link_tlog_dir) / swarm_tlog_name(i))
             self._writers.append(w)
@@ -312,15 +317,16 @@ class Simulation:
 
     def _swarm_in(self, sock: socket.socket, i: int) -> None:
         """Whatever an agent sends on its swarm connection only tells the radio where to deliver."""
-        ep = self._swarm[i]
+        ep, sec = self._swarm[i], self._swarm_security[i]
         for _ in range(MAX_DATAGRAMS_PER_WAKE):
             try:
-                _, addr = sock.recvfrom(65535)
+                data, addr = sock.recvfrom(65535)
             except (BlockingIOError, InterruptedError):
                 return
             except OSError:
                 return
-            ep.peer(addr)  # type: ignore[union-attr]
+            sec.inbound(data, addr)  # a valid frame (signed, in a signed run) pairs its sender; noise never does
+            ep.peers = sec.peer_list()  # type: ignore[union-attr]
 
     def _datagram(self, i: int, link: int, data: bytes) -> None:
         msgs, bad = codec.decode_datagram(self._parser, data)
@@ -539,7 +545,8 @@ class Simulation:
 
     def security_totals(self) -> dict[str, Any]:
         """Every vehicle link's security counters, summed (frames signed, unsigned, refused by cause)."""
-        return totals(p.security for pair in self.ports for p in pair if p.security is not None).as_dict()
+        return totals([*(p.security for pair in self.ports for p in pair if p.security is not None),
+                       *self._swarm_security]).as_dict()
 
     # ---- the end ------------------------------------------------------------------------------
     def _all_writers(self) -> list[TlogWriter]:

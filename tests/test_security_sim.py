@@ -203,3 +203,33 @@ def test_sysid_enforce_and_mygcs_are_parameters_a_station_can_read(sim, secrets)
         assert got == {"SYSID_ENFORCE": 1.0, "SYSID_MYGCS": 255.0}
     finally:
         c.close()
+
+
+def test_the_swarm_radio_streams_fixes_only_to_agents_that_paired_with_the_key(tmp_path):
+    key_file = write_key(tmp_path / "k")
+    key = read_key(key_file)
+    args = ["--count", "2", "--speedup", "5", "--perception", "telemetry", "--signing-key", str(key_file)]
+    with SimProcess(args, tmp_path / "sim") as sim:
+        port = int(sim.info["vehicles"][0]["swarm_port"])
+        keyed, unsigned = gcs(port, key, sysid=1, compid=191), gcs(port, None, sysid=1, compid=191)
+        keyed.mav.signing.allow_unsigned_callback = lambda mav, msg_id: True  # the radio's fixes are not signed
+        noise = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            noise.sendto(b"\x00" * 30, ("127.0.0.1", port))
+            deadline, fixes = time.monotonic() + 3, []
+            while not fixes and time.monotonic() < deadline:
+                for c in (keyed, unsigned):
+                    c.mav.heartbeat_send(18, 8, 0, 0, 3)
+                m = keyed.recv_match(type="GLOBAL_POSITION_INT", blocking=True, timeout=0.3)
+                if m is not None:
+                    fixes.append(m)
+            assert fixes and fixes[0].get_srcSystem() == 2  # the neighbour's fix, through the radio
+            assert unsigned.recv_match(type="GLOBAL_POSITION_INT", blocking=True, timeout=0.6) is None
+            noise.settimeout(0.3)
+            with pytest.raises(TimeoutError):
+                noise.recvfrom(2048)
+            assert sim.control("status")["link_security"]["refused"]["unsigned"] >= 1
+        finally:
+            keyed.close()
+            unsigned.close()
+            noise.close()

@@ -5,7 +5,8 @@ datagram from any other source; `udpin:HOST:PORT` listens and connects to the fi
 frame passes the security layer. Every datagram is judged by flock_mav/protocol/link_security.py
 (signature, the vehicle's system id) before it is decoded, and every frame sent is signed there
 on a signed link. The object looks like a mavutil connection to the shell: `mav`, `recv_msg()`,
-`port`, `close()`.
+`port`, `close()`. The agent's swarm channel (telemetry perception) uses it too, connected to the
+simulator's swarm port (or pairing with the first radio that sends to a `udpin:` one).
 """
 
 from __future__ import annotations
@@ -37,10 +38,13 @@ class CompanionLink:
     """A connected UDP socket to one vehicle, with its security (signing, accepted system id)."""
 
     def __init__(self, connect: str, source_system: int, source_component: int, key: bytes | None,
-                 vehicle_sysid: int | None) -> None:
+                 vehicle_sysid: int | None, link_id: int = COMPANION_LINK_ID, require_signed: bool = True) -> None:
+        """vehicle_sysid None: frames of any system id (the swarm channel: every neighbour's);
+        require_signed False: sign what leaves but take unsigned frames (the radio's fixes are not signed)."""
         scheme, host, port = parse_address(connect)
         policy = SysidPolicy(enforce=vehicle_sysid is not None, my_gcs=vehicle_sysid or 255, own_sysid=vehicle_sysid)
-        self.security = LinkSecurity(key, COMPANION_LINK_ID, policy, time.time, pin=True, max_peers=1)
+        self.security = LinkSecurity(key, link_id, policy, time.time, pin=True, max_peers=1,
+                                     require_signed=require_signed)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setblocking(False)
         self.connected = scheme == "udpout"

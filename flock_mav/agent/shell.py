@@ -25,6 +25,7 @@ from flock_mav.agent.core import AgentCore, Outgoing
 from flock_mav.errors import ParameterError
 from flock_mav.protocol.dialect import mavutil_connection
 from flock_mav.protocol.identity import AGENT_COMPID
+from flock_mav.protocol.link_security import SWARM_LINK_ID
 from flock_mav.signals import StopSignals
 
 DEFAULT_SYSID = 1
@@ -55,7 +56,10 @@ class AgentProcess:
                                            source_component=AGENT_COMPID)
         self.swarm = swarm
         self.swarm_conn: Any = None
-        if swarm is not None:  # a neighbour's fixes are common-dialect messages; ours decodes them (and is loaded)
+        if swarm is not None and swarm.partition(":")[0] in SCHEMES:  # connected: only that radio's fixes arrive
+            self.swarm_conn = CompanionLink(swarm, core.sysid or DEFAULT_SYSID, AGENT_COMPID, signing_key, None,
+                                            SWARM_LINK_ID, require_signed=False)
+        elif swarm is not None:  # a neighbour's fixes are common-dialect messages; ours decodes them (and is loaded)
             self.swarm_conn = mavutil_connection(swarm, source_system=core.sysid or DEFAULT_SYSID,
                                                  source_component=AGENT_COMPID)
         self.log: IO[str] | None = open(log_path, "a", encoding="utf-8") if log_path else None  # noqa: SIM115

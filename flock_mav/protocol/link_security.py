@@ -39,8 +39,8 @@ ArduPilot and pymavlink)."""
 UNSIGNED_ALLOWED = frozenset({mavlink.MAVLINK_MSG_ID_RADIO_STATUS, 166})
 """Unsigned messages a signed link still takes (ArduPilot's and MAVProxy's choice: a radio's own,
 RADIO_STATUS and ardupilotmega's RADIO, 166)."""
-GROUND_LINK_ID, COMPANION_LINK_ID = 0, 1
-"""Signing link ids of a vehicle's two links (the same numbers as the simulator's link indexes)."""
+GROUND_LINK_ID, COMPANION_LINK_ID, SWARM_LINK_ID = 0, 1, 2
+"""Signing link ids of a vehicle's links (ground and companion: the simulator's link indexes too)."""
 MAX_PEERS = 8
 PEER_SILENCE_S = 5.0
 """A pinned link (one paired station) may pair anew after this long without a frame from its peer."""
@@ -311,9 +311,12 @@ class LinkSecurity:
     """
 
     def __init__(self, key: bytes | None, link_id: int, policy: SysidPolicy, clock_s: Callable[[], float],
-                 pin: bool = False, max_peers: int = MAX_PEERS, clock_every: int = 1) -> None:
+                 pin: bool = False, max_peers: int = MAX_PEERS, clock_every: int = 1,
+                 require_signed: bool = True) -> None:
+        """require_signed False (with a key): sign what leaves, take what arrives signed or not (a link
+        whose far end cannot sign: the swarm radio's fixes)."""
         self.signer = Signer(key, link_id, clock_s, clock_every) if key is not None else None
-        self.verifier = Verifier(key, clock_s) if key is not None else None
+        self.verifier = Verifier(key, clock_s) if key is not None and require_signed else None
         self.policy = policy
         self.clock_s = clock_s
         self.pin = pin
@@ -324,8 +327,8 @@ class LinkSecurity:
 
     @property
     def signed(self) -> bool:
-        """Whether this link signs and requires signatures."""
-        return self.signer is not None
+        """Whether this link requires signatures."""
+        return self.verifier is not None
 
     def outbound(self, frame: bytes) -> bytes:
         """A frame about to leave: signed on a signed link, unchanged otherwise."""
