@@ -92,7 +92,7 @@ class Simulation:
         self.radio: SwarmRadio | None = None
         if config.perception.telemetry:
             self.radio = SwarmRadio(config.perception, core.fleet, core.sysids, core.builder, self._swarm,
-                                    core.rng_radio, lambda: core.now_us)
+                                    core.rng_radio, lambda: core.now_us, config.security.signing_key)
             core.attach_radio(self.radio)
         self.truth = TruthLog(config.truth_tlog, core, config.truth_rate_hz) if config.truth_tlog else None
         self._scheduled: list[tuple[int, int, str, Callable[[], object]]] = []

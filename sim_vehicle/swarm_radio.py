@@ -16,16 +16,18 @@ to it: the vehicle's onboard agent). Loss, latency and a crash are wrappers arou
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable, Sequence
 
 import numpy as np
 
 from flock_mav.protocol import codec
 from flock_mav.protocol.identity import AGENT_COMPID, AUTOPILOT_COMPID
+from flock_mav.protocol.link_security import SWARM_LINK_ID, LinkSecurity, SysidPolicy
 from sim_vehicle.config import Perception
 from sim_vehicle.core import REPLY, TELEMETRY
 from sim_vehicle.faults import Delayed, Lossy, Silenced
-from sim_vehicle.links import LinkPort, SinkEndpoint, UdpEndpoint
+from sim_vehicle.links import SIGNER_CLOCK_EVERY, LinkPort, SinkEndpoint, UdpEndpoint
 from sim_vehicle.state import FleetState
 from sim_vehicle.telemetry import TelemetryBuilder
 
@@ -60,17 +62,23 @@ class SwarmRadio:
 
     def __init__(self, perception: Perception, fleet: FleetState, sysids: np.ndarray, builder: TelemetryBuilder,
                  endpoints: Sequence[UdpEndpoint | SinkEndpoint], rng: np.random.Generator,
-                 clock_us: Callable[[], int]) -> None:
+                 clock_us: Callable[[], int], signing_key: bytes | None = None) -> None:
+        """signing_key: every transmitter signs what it broadcasts (link_security.py; one signature per
+        broadcast, whatever the number of receivers)."""
         n = fleet.n
         self.p = perception
         self.fleet = fleet
         self.builder = builder
         self.clock_us = clock_us
         self.endpoints = list(endpoints)
-        self.tx = [LinkPort(Broadcast(i, self._fan_out), codec.Channel(int(sysids[i]), AUTOPILOT_COMPID), clock_us)
-                   for i in range(n)]
-        self.agent_tx = [LinkPort(Broadcast(i, self._fan_out), codec.Channel(int(sysids[i]), AGENT_COMPID), clock_us)
-                         for i in range(n)]
+        def signing() -> LinkSecurity | None:
+            return None if signing_key is None else LinkSecurity(signing_key, SWARM_LINK_ID, SysidPolicy(), time.time,
+                                                                 clock_every=SIGNER_CLOCK_EVERY)
+
+        self.tx = [LinkPort(Broadcast(i, self._fan_out), codec.Channel(int(sysids[i]), AUTOPILOT_COMPID), clock_us,
+                            signing()) for i in range(n)]
+        self.agent_tx = [LinkPort(Broadcast(i, self._fan_out), codec.Channel(int(sysids[i]), AGENT_COMPID), clock_us,
+                                  signing()) for i in range(n)]
         self.rx = [LinkPort(ep, codec.Channel(int(sysids[i]), AUTOPILOT_COMPID), clock_us)
                    for i, ep in enumerate(self.endpoints)]
         latency_us = round(perception.latency_ms * 1000)

@@ -99,3 +99,21 @@ def test_bad_connection_strings_are_refused_clearly():
     core = build_core(p.parse_args(["--connect", "tcp:127.0.0.1:1", "--algorithm", "ft", "--altitude", "10"]))
     with pytest.raises(ParameterError, match="--signing-key"):
         AgentProcess(core, "tcp:127.0.0.1:1", signing_key=KEY)
+
+
+def test_the_swarm_link_takes_signed_fixes_of_any_neighbour_and_refuses_unsigned_ones():
+    radio = udp()
+    link = CompanionLink(f"udpout:127.0.0.1:{radio.getsockname()[1]}", 2, 191, KEY, None, ls.SWARM_LINK_ID)
+    try:
+        link.mav.heartbeat_send(18, 8, 0, 0, 3)
+        hello, agent_addr = radio.recvfrom(65535)
+        assert hello[-13] == ls.SWARM_LINK_ID and ls.Verifier(KEY, time.time).check(hello) is None
+        fix = codec.Channel(5, 1).pack("GLOBAL_POSITION_INT", lat=1, lon=2)
+        radio.sendto(ls.Signer(KEY, ls.SWARM_LINK_ID, time.time).sign(fix), agent_addr)
+        radio.sendto(fix, agent_addr)  # a forged, unsigned fix
+        got = drain(link)
+        assert [(m.get_type(), m.get_srcSystem()) for m in got] == [("GLOBAL_POSITION_INT", 5)]
+        assert link.security.counters.refused["unsigned"] == 1
+    finally:
+        link.close()
+        radio.close()

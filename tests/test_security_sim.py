@@ -205,14 +205,13 @@ def test_sysid_enforce_and_mygcs_are_parameters_a_station_can_read(sim, secrets)
         c.close()
 
 
-def test_the_swarm_radio_streams_fixes_only_to_agents_that_paired_with_the_key(tmp_path):
+def test_the_swarm_radio_signs_its_fixes_and_streams_them_only_to_agents_that_paired_with_the_key(tmp_path):
     key_file = write_key(tmp_path / "k")
     key = read_key(key_file)
     args = ["--count", "2", "--speedup", "5", "--perception", "telemetry", "--signing-key", str(key_file)]
     with SimProcess(args, tmp_path / "sim") as sim:
         port = int(sim.info["vehicles"][0]["swarm_port"])
         keyed, unsigned = gcs(port, key, sysid=1, compid=191), gcs(port, None, sysid=1, compid=191)
-        keyed.mav.signing.allow_unsigned_callback = lambda mav, msg_id: True  # the radio's fixes are not signed
         noise = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
             noise.sendto(b"\x00" * 30, ("127.0.0.1", port))
@@ -223,7 +222,8 @@ def test_the_swarm_radio_streams_fixes_only_to_agents_that_paired_with_the_key(t
                 m = keyed.recv_match(type="GLOBAL_POSITION_INT", blocking=True, timeout=0.3)
                 if m is not None:
                     fixes.append(m)
-            assert fixes and fixes[0].get_srcSystem() == 2  # the neighbour's fix, through the radio
+            assert fixes and fixes[0].get_srcSystem() == 2  # the neighbour's fix, through the radio, signed
+            assert keyed.mav.signing.goodsig_count >= 1 and keyed.mav.signing.badsig_count == 0
             assert unsigned.recv_match(type="GLOBAL_POSITION_INT", blocking=True, timeout=0.6) is None
             noise.settimeout(0.3)
             with pytest.raises(TimeoutError):

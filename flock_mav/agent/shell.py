@@ -58,7 +58,7 @@ class AgentProcess:
         self.swarm_conn: Any = None
         if swarm is not None and swarm.partition(":")[0] in SCHEMES:  # connected: only that radio's fixes arrive
             self.swarm_conn = CompanionLink(swarm, core.sysid or DEFAULT_SYSID, AGENT_COMPID, signing_key, None,
-                                            SWARM_LINK_ID, require_signed=False)
+                                            SWARM_LINK_ID)
         elif swarm is not None:  # a neighbour's fixes are common-dialect messages; ours decodes them (and is loaded)
             self.swarm_conn = mavutil_connection(swarm, source_system=core.sysid or DEFAULT_SYSID,
                                                  source_component=AGENT_COMPID)
