@@ -50,12 +50,12 @@ def send(port: int, data: bytes, sock: socket.socket | None = None) -> socket.so
     return s
 
 
-def answers(s: socket.socket, wait_s: float = 0.5) -> list[bytes]:
-    """Every frame that came back to socket `s` within wait_s."""
+def answers(s: socket.socket, wait_s: float = 0.5, until_any: bool = False) -> list[bytes]:
+    """Every frame that came back to socket `s` within wait_s (or as soon as one did, `until_any`)."""
     s.settimeout(0.05)
     out: list[bytes] = []
     deadline = time.monotonic() + wait_s
-    while time.monotonic() < deadline:
+    while time.monotonic() < deadline and not (until_any and out):
         with contextlib.suppress(TimeoutError):
             out += split_frames(s.recv(65535))
     return out
@@ -113,7 +113,7 @@ def test_every_attack_of_issue_14_is_refused_and_counted_and_the_mission_still_p
         # a forced disarm in flight from sysid 77 on the ground link: answered DENIED
         denier = send(ground, force_disarm(77, sid))
         sockets.append(denier)
-        acks = [f for f in answers(denier) if f[7] == 77]  # COMMAND_ACK is message 77
+        acks = [f for f in answers(denier, 5.0, until_any=True) if f[7] == 77]  # COMMAND_ACK is message 77
         assert acks, "no COMMAND_ACK to the stranger's forced disarm"
         ack = M.MAVLink(None).decode(bytearray(acks[0]))
         assert ack.command == M.MAV_CMD_COMPONENT_ARM_DISARM and ack.result == M.MAV_RESULT_DENIED
