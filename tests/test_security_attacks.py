@@ -91,7 +91,7 @@ def recorded_agent_setpoints(tlog: Path) -> list[bytes]:
 
 @pytest.mark.slow
 def test_every_attack_of_issue_14_is_refused_and_counted_and_the_mission_still_passes(tmp_path):
-    run = RunProc(write_mission(tmp_path, 30), tmp_path / "run", "--speedup", "10")
+    run = RunProc(write_mission(tmp_path, 60), tmp_path / "run", "--speedup", "10")  # 6 s of wall time to attack in
     sockets: list[socket.socket] = []
     try:
         run.wait_line("handover to the agents")
@@ -118,8 +118,10 @@ def test_every_attack_of_issue_14_is_refused_and_counted_and_the_mission_still_p
         ack = M.MAVLink(None).decode(bytearray(acks[0]))
         assert ack.command == M.MAV_CMD_COMPONENT_ARM_DISARM and ack.result == M.MAV_RESULT_DENIED
         # replay: the agent's own signed setpoints, as recorded in the run's companion tlog
-        replayed = recorded_agent_setpoints(run.out / "links" / "vehicle001-companion.tlog")[:5]
-        assert replayed, "no signed agent setpoint recorded to replay"
+        deadline = time.monotonic() + 10
+        while not (replayed := recorded_agent_setpoints(run.out / "links" / "vehicle001-companion.tlog")[:5]):
+            assert time.monotonic() < deadline, "no signed agent setpoint recorded to replay"
+            time.sleep(0.1)
         for f in replayed:
             sockets.append(send(companion, f))
         # the control interface without the run's token
