@@ -22,7 +22,6 @@ from flock_mav.protocol.link_security import LinkSecurity, SysidPolicy
 from flock_mav.protocol.tlog import TlogWriter
 from sim_vehicle.core import TELEMETRY
 
-MAX_PEERS = 8
 _COMMAND_ACK = codec.spec("COMMAND_ACK")
 SIGNER_CLOCK_EVERY = 16
 """A vehicle link's signer reads the wall clock once per 16 frames (links send 20 or more a second)."""
@@ -98,19 +97,11 @@ class UdpEndpoint:
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
         self.port = self.sock.getsockname()[1]
         self.peers: list[tuple[str, int]] = []
+        """Who it streams to: set by the link's security (link_security.LinkSecurity.peer_list)."""
         self.outs = list(outs)
         self.tap: Tap | None = None
         self.sent = 0
         self.dropped = 0
-
-    def peer(self, addr: tuple[str, int]) -> None:
-        """Remember a peer that sent us something (most recent last, at most MAX_PEERS): the swarm
-        radio's endpoints; the vehicle links' peers are set by their security instead."""
-        if addr in self.peers:
-            return
-        self.peers.append(addr)
-        if len(self.peers) > MAX_PEERS:
-            self.peers.pop(0)
 
     def send(self, kind: int, frame: bytes, now_us: int) -> None:
         if self.tap is not None:

@@ -72,9 +72,9 @@ class Simulation:
         self._parser = parser()
         self._endpoints: list[list[UdpEndpoint | SinkEndpoint]] = []
         self._swarm: list[UdpEndpoint | SinkEndpoint] = []
+        """Each vehicle's swarm endpoint (telemetry perception): the radio's fixes for its agent."""
         self._swarm_security: list[LinkSecurity] = []
         """Each swarm endpoint's pairing: who the radio streams that vehicle's fixes to."""
-        """Each vehicle's swarm endpoint (telemetry perception): the radio's fixes for its agent."""
         self.ports: list[list[LinkPort]] = []
         self._writers: list[TlogWriter] = []
         self._closed = False
@@ -316,7 +316,8 @@ class Simulation:
                 self._datagram(i, link, d)
 
     def _swarm_in(self, sock: socket.socket, i: int) -> None:
-        """Whatever an agent sends on its swarm connection only tells the radio where to deliver."""
+        """What an agent sends on its swarm connection only tells the radio where to deliver (if it passes
+        the link's security: a valid frame, signed in a signed run)."""
         ep, sec = self._swarm[i], self._swarm_security[i]
         for _ in range(MAX_DATAGRAMS_PER_WAKE):
             try:
