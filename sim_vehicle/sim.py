@@ -451,6 +451,7 @@ class Simulation:
                 "layers": {LINK_NAMES[k]: [type(w).__name__ for w in self.ports[i][k].layers()] for k in (0, 1)},
                 "link_security": {LINK_NAMES[k]: self.ports[i][k].security.counters.as_dict()  # type: ignore[union-attr]
                                   for k in (0, 1)},
+                "peers": {LINK_NAMES[k]: [f"{h}:{p}" for h, p in self._endpoints[i][k].peers] for k in (0, 1)},
             }
             for i in range(core.n)
         ]

@@ -150,6 +150,8 @@ def test_a_pinned_unsigned_ground_link_keeps_its_station(tmp_path):
             spoof.mav.command_long_send(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
             assert ack_of(spoof, M.MAV_CMD_COMPONENT_ARM_DISARM, 0.5) is None
             rep = sim.control("status")
+            station_port = station.port.getsockname()[1]
+            assert rep["vehicles"][0]["peers"]["ground"] == [f"127.0.0.1:{station_port}"]
             r = rep["vehicles"][0]["link_security"]["ground"]["refused"]
             assert r["unpaired"] >= 2 and r["sysid"] >= 1, r
             assert not rep["vehicles"][0]["armed"]
