@@ -227,22 +227,12 @@ class Signer:
         self.clock_every = clock_every
         self._count = clock_every - 1
 
-    def next_timestamp(self) -> int:
-        """The timestamp of the next frame: one more than the last, caught up with the clock every
-        `clock_every` frames (and at the first), so it stays strictly increasing and near real time."""
-        ts = self.timestamp + 1
-        self._count += 1
-        if self._count >= self.clock_every:
-            self._count = 0
-            now = timestamp_of(self.clock_s())
-            ts = max(ts, now)
-        self.timestamp = ts
-        return ts
-
     def append(self, frame: bytes) -> bytes:
         """A frame framed with the signed flag already set (codec.frame(..., incompat=INCOMPAT_SIGNED)),
         with its signature block added: the fast path of the simulator's links."""
-        ts = self.timestamp + 1  # next_timestamp(), inlined: this is the simulator's hot path
+        # the timestamp: one more than the last, caught up with the clock every `clock_every` frames (and
+        # at the first), so it stays strictly increasing and near real time (inline: the simulator's hot path)
+        ts = self.timestamp + 1
         self._count += 1
         if self._count >= self.clock_every:
             self._count = 0
@@ -255,14 +245,14 @@ class Signer:
 
     def sign(self, frame: bytes) -> bytes:
         """The signed copy of one unsigned MAVLink 2 frame (flag set, CRC recomputed, 13 bytes added)."""
-        if frame[0] != 0xFD or frame[2] & 0x01:
+        if frame[0] != codec.STX_V2 or frame[2] & codec.INCOMPAT_SIGNED:
             raise ValueError("only unsigned MAVLink 2 frames can be signed")
-        extra = _CRC_EXTRA.get(frame[7] | frame[8] << 8 | frame[9] << 16)
+        extra = _CRC_EXTRA.get(frame_ids(frame)[2])
         if extra is None:
             raise ValueError("a frame of a message our dialect lacks cannot be signed")
-        end = 10 + frame[1]
-        head = b"%c%c%s" % (frame[1], frame[2] | 0x01, frame[3:end])
-        return self.append(b"\xfd%s%s" % (head, _CRC.pack(_mcrf4xx(head + extra))))
+        end = codec.HEADER_LEN_V2 + frame[1]
+        head = b"%c%c%s" % (frame[1], frame[2] | codec.INCOMPAT_SIGNED, frame[3:end])
+        return self.append(b"%c%s%s" % (codec.STX_V2, head, _CRC.pack(_mcrf4xx(head + extra))))
 
     def sign_datagram(self, datagram: bytes) -> bytes:
         """Sign every frame of a datagram (several frames to a datagram are kept together)."""
