@@ -26,15 +26,17 @@ from flock_mav.errors import ParameterError
 from flock_mav.protocol import codec
 from flock_mav.protocol.dialect import mavlink, parser
 from flock_mav.protocol.identity import AGENT_COMPID, AUTOPILOT_COMPID
+from flock_mav.protocol.link_security import SWARM_LINK_ID, LinkSecurity, SysidPolicy, totals
+from flock_mav.protocol.link_security import summary_line as security_line
 from flock_mav.protocol.modes import mode_name
-from flock_mav.protocol.ports import companion_port, control_port, ground_port, swarm_port
+from flock_mav.protocol.ports import LOCALHOST, companion_port, control_port, ground_port, swarm_port
 from flock_mav.protocol.tlog import TlogWriter
 from flock_mav.signals import StopSignals
 from sim_vehicle.config import SimConfig
 from sim_vehicle.control_interface import ControlServer, Deferred
 from sim_vehicle.core import REPLY, SimCore
 from sim_vehicle.faults import Delayed, DialectOff, Lossy, Silenced, SnapshotsStopped
-from sim_vehicle.links import LinkPort, SinkEndpoint, Tap, UdpEndpoint
+from sim_vehicle.links import LinkPort, SinkEndpoint, Tap, UdpEndpoint, security_for
 from sim_vehicle.state import Phase
 from sim_vehicle.swarm_radio import SwarmRadio
 from sim_vehicle.telemetry import LINK_COMPANION, LINK_GROUND, LINK_NAMES, swarm_tlog_name
@@ -64,11 +66,15 @@ class Simulation:
         self.config = config
         self.core = SimCore(config, time.time_ns() // 1000 if epoch_us is None else epoch_us)
         core = self.core
+        core.params.column("SYSID_ENFORCE")[:] = int(config.security.sysid_enforce)  # what the links enforce
+        core.params.column("SYSID_MYGCS")[:] = config.security.sysid_mygcs
         self.sel = selectors.DefaultSelector()
         self._parser = parser()
         self._endpoints: list[list[UdpEndpoint | SinkEndpoint]] = []
         self._swarm: list[UdpEndpoint | SinkEndpoint] = []
         """Each vehicle's swarm endpoint (telemetry perception): the radio's fixes for its agent."""
+        self._swarm_security: list[LinkSecurity] = []
+        """Each swarm endpoint's pairing: who the radio streams that vehicle's fixes to."""
         self.ports: list[list[LinkPort]] = []
         self._writers: list[TlogWriter] = []
         self._closed = False
@@ -77,7 +83,8 @@ class Simulation:
             self.control: ControlServer | None = None
             if not sink:
                 port = control_port(config.base_port) if config.base_port else 0
-                self.control = ControlServer(config.bind, port, self.sel, self._control)
+                self.control = ControlServer(LOCALHOST, port, self.sel, self._control,  # never on --bind
+                                             token=config.security.control_token)
         except BaseException:
             self.close()
             raise
@@ -85,7 +92,7 @@ class Simulation:
         self.radio: SwarmRadio | None = None
         if config.perception.telemetry:
             self.radio = SwarmRadio(config.perception, core.fleet, core.sysids, core.builder, self._swarm,
-                                    core.rng_radio, lambda: core.now_us)
+                                    core.rng_radio, lambda: core.now_us, config.security.signing_key)
             core.attach_radio(self.radio)
         self.truth = TruthLog(config.truth_tlog, core, config.truth_rate_hz) if config.truth_tlog else None
         self._scheduled: list[tuple[int, int, str, Callable[[], object]]] = []
@@ -131,8 +138,12 @@ class Simulation:
                     ep.tap = Tap(w, unix_us)
                 pair.append(ep)
             self._endpoints.append(pair)
+            sec, sysid = c.security, int(core.sysids[i])
+            policy = SysidPolicy(sec.sysid_enforce, sec.sysid_mygcs, sysid)
             self.ports.append(
-                [LinkPort(ep, codec.Channel(int(core.sysids[i]), AUTOPILOT_COMPID), sim_us) for ep in pair]
+                [LinkPort(ep, codec.Channel(sysid, AUTOPILOT_COMPID), sim_us,
+                          security_for(sec.signing_key, sec.unsigned_ground, policy, link, time.time))
+                 for link, ep in enumerate(pair)]
             )
             if not c.perception.dialect:
                 self.ports[i][LINK_COMPANION].wrap(DialectOff)
@@ -147,6 +158,9 @@ class Simulation:
             port = swarm_port(c.base_port, i) if c.base_port else 0
             ep = UdpEndpoint(c.bind, port, f"vehicle {i} swarm link")
             self.sel.register(ep.sock, selectors.EVENT_READ, ("swarm", i))
+        sec = c.security  # the radio's fixes go only to agents that paired (with the key, if the run has one)
+        self._swarm_security.append(LinkSecurity(sec.signing_key, SWARM_LINK_ID, SysidPolicy(
+            sec.sysid_enforce, sec.sysid_mygcs, int(self.core.sysids[i])), time.time))
         if c.link_tlog_dir is not None:
             w = TlogWriter(Path(c.link_tlog_dir) / swarm_tlog_name(i))
             self._writers.append(w)
@@ -291,7 +305,6 @@ class Simulation:
             control.service()
 
     def _udp(self, sock: socket.socket, i: int, link: int) -> None:
-        ep = self._endpoints[i][link]
         for _ in range(MAX_DATAGRAMS_PER_WAKE):
             try:
                 data, addr = sock.recvfrom(65535)
@@ -299,21 +312,22 @@ class Simulation:
                 return
             except OSError:
                 return  # e.g. an ICMP error surfaced on this socket; UDP carries on
-            ep.peer(addr)  # type: ignore[union-attr]
-            for d in self.ports[i][link].deliver(data):
+            for d in self.ports[i][link].deliver(data, addr):  # its security pairs the sender, or not
                 self._datagram(i, link, d)
 
     def _swarm_in(self, sock: socket.socket, i: int) -> None:
-        """Whatever an agent sends on its swarm connection only tells the radio where to deliver."""
-        ep = self._swarm[i]
+        """What an agent sends on its swarm connection only tells the radio where to deliver (if it passes
+        the link's security: a valid frame, signed in a signed run)."""
+        ep, sec = self._swarm[i], self._swarm_security[i]
         for _ in range(MAX_DATAGRAMS_PER_WAKE):
             try:
-                _, addr = sock.recvfrom(65535)
+                data, addr = sock.recvfrom(65535)
             except (BlockingIOError, InterruptedError):
                 return
             except OSError:
                 return
-            ep.peer(addr)  # type: ignore[union-attr]
+            sec.inbound(data, addr)  # a valid frame (signed, in a signed run) pairs its sender; noise never does
+            ep.peers = sec.peer_list()  # type: ignore[union-attr]
 
     def _datagram(self, i: int, link: int, data: bytes) -> None:
         msgs, bad = codec.decode_datagram(self._parser, data)
@@ -435,6 +449,9 @@ class Simulation:
                 "alt_m": float(f.alt_m[i]),
                 "agent_active": bool(core.agent_active[i]),
                 "layers": {LINK_NAMES[k]: [type(w).__name__ for w in self.ports[i][k].layers()] for k in (0, 1)},
+                "link_security": {LINK_NAMES[k]: self.ports[i][k].security.counters.as_dict()  # type: ignore[union-attr]
+                                  for k in (0, 1)},
+                "peers": {LINK_NAMES[k]: [f"{h}:{p}" for h, p in self._endpoints[i][k].peers] for k in (0, 1)},
             }
             for i in range(core.n)
         ]
@@ -454,6 +471,8 @@ class Simulation:
             "messages_in": core.messages_in,
             "control_clients_dropped": self.control.dropped if self.control is not None else 0,
             "log_errors": [w.error for w in self._all_writers() if w.error],
+            "link_security": self.security_totals(),
+            "control_refused": self.control.refused if self.control is not None else 0,
             "vehicles": vehicles,
         }
 
@@ -526,6 +545,11 @@ class Simulation:
         self._stop = True
         return {"ok": True, "t_s": self.core.now_us / 1e6}
 
+    def security_totals(self) -> dict[str, Any]:
+        """Every vehicle link's security counters, summed (frames signed, unsigned, refused by cause)."""
+        return totals([*(p.security for pair in self.ports for p in pair if p.security is not None),
+                       *self._swarm_security]).as_dict()
+
     # ---- the end ------------------------------------------------------------------------------
     def _all_writers(self) -> list[TlogWriter]:
         return [*self._writers, *([self.truth.writer] if self.truth is not None else [])]
@@ -540,7 +564,7 @@ class Simulation:
             f"collisions {c['collisions']}, crashes {c['crashes']}, activations {c['activations']}, "
             f"stragglers {c['stragglers']}, snapshots resent {self.core.tracker.resends}, "
             f"late answers {self.core.tracker.late_answers}, realized k {self.core.tracker.realized_k()}, "
-            f"bad frames {self.core.bad_frames}"
+            f"bad frames {self.core.bad_frames}; {security_line(self.security_totals())}"
             + "".join(f"; {w.error}, {w.lost} records lost" for w in self._all_writers() if w.error)
         )
 
