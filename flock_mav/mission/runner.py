@@ -3,7 +3,7 @@
 Starts the simulator and one agent process per vehicle, flies the ground-station side through
 MAVSDK (connect, health, arm, take off, hand over to the agents), injects the mission's faults at
 their times, lands the survivors at the end and stops everything it started. Mission time 0 is the
-handover: the moment every vehicle is at mission altitude.
+handover: the moment every vehicle is at mission altitude and every agent says ACTIVE.
 """
 
 from __future__ import annotations
@@ -43,6 +43,8 @@ as it goes."""
 FAULT_TOLERANT = ("ft", "fr", "fr-mc")
 """Algorithms that detect crashes by stillness: with telemetry they keep silent neighbours (the crash model)."""
 READY_TIMEOUT_S = 30.0
+AGENTS_ACTIVE_TIMEOUT_S = 60.0
+"""After take-off: how long (wall) every agent gets to say ACTIVE (HEARTBEAT) before the handover."""
 STATUS_PERIOD_S = 1.0
 """Wall seconds between progress lines."""
 POLL_S = 0.05
@@ -289,6 +291,22 @@ class MissionRunner:
                      f"--look-interval={t_min!r},{t_max!r},{CLOCK_TOLERANCE_S!r}"]
         return argv
 
+    async def _agents_active(self) -> None:
+        """Wait until every vehicle's agent says ACTIVE (it is flocking-ready), so that mission time
+        starts with every agent running: on a loaded machine an agent can still be starting up."""
+        deadline = asyncio.get_running_loop().time() + AGENTS_ACTIVE_TIMEOUT_S
+        while True:
+            self._note_exits(None)
+            gone = {i for i, c in enumerate(self.agents) if c.returncode is not None}  # reported, not awaited
+            waiting = [int(v["sysid"]) for v in (await self._ask("status"))["vehicles"]
+                       if not v["agent_active"] and not v["crashed"] and int(v["index"]) not in gone]
+            if not waiting:
+                return
+            if asyncio.get_running_loop().time() > deadline:
+                raise MissionAbort(f"the agents of sysids {waiting} did not say ACTIVE within "
+                                   f"{AGENTS_ACTIVE_TIMEOUT_S:g} s of the take-off (see agents/*.log)")
+            await asyncio.sleep(POLL_S)
+
     async def _ask(self, op: str, **fields: Any) -> dict[str, Any]:
         """One control request, given up on a stop signal or the simulator's death."""
         assert self.control is not None
@@ -366,6 +384,7 @@ class MissionRunner:
             await self._until_stop(gcs.wait_ready())
             self.progress(f"arming and taking off to {self.m.vehicles.altitude_m:g} m ...")
             await self._until_stop(gcs.take_off(self.m.vehicles.altitude_m))
+            await self._until_stop(self._agents_active())
             t0 = float((await self._ask("status"))["t_s"])
             self.state.handover_t_s = t0
             self._t = 0.0
