@@ -115,6 +115,27 @@ def test_the_server_is_loopback_and_wants_its_token(mission) -> None:  # type: i
         urllib.request.urlopen(view.url, timeout=2)  # the port is free again
 
 
+def test_a_token_that_is_not_ascii_is_refused_like_any_other(mission, capfd) -> None:  # type: ignore[no-untyped-def]
+    view = LiveView(mission).start()
+    try:
+        base = view.url.split("?")[0]
+        with pytest.raises(urllib.error.HTTPError) as e:
+            urllib.request.urlopen(base + "?token=%C3%A9" + view.token[1:], timeout=5)
+        assert e.value.code == 403
+    finally:
+        view.close()
+    assert "Traceback" not in capfd.readouterr().err  # nothing lands in the run's own output
+
+
+def test_the_live_page_escapes_the_missions_name(tmp_path: Path) -> None:
+    from flock_mav.mission.live_view import page
+
+    text = write_mission(tmp_path, 6).read_text().replace('name = "slice"', "name = \"</title><i>x</i> & 'q'\"")
+    (tmp_path / "m.toml").write_text(text)
+    html = page(LiveFeed(load_mission(tmp_path / "m.toml")), "/feed?token=t")
+    assert "<i>" not in html and "<title>&lt;/title&gt;&lt;i&gt;x&lt;/i&gt; &amp; &#x27;q&#x27;: live</title>" in html
+
+
 @pytest.mark.slow
 def test_the_live_page_updates_while_a_mission_flies(tmp_path: Path) -> None:
     # 10 s of mission at 2x: 5 s of flight for the browser to start and watch, on a loaded machine too

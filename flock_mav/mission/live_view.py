@@ -14,6 +14,7 @@ or never opened changes nothing in the run.
 
 from __future__ import annotations
 
+import html
 import http.server
 import json
 import secrets
@@ -203,7 +204,7 @@ def page(feed: LiveFeed, feed_url: str) -> str:
     empty = {**feed.meta, "t": [], "x": [[] for _ in feed.meta["robots"]], "y": [[] for _ in feed.meta["robots"]],
              "crashes": [], "collisions": [], "suspicions": [], "leader": [], "targets": None, "events": []}
     title = f"{feed.m.name}: live"
-    return (f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>{title}</title>"
+    return (f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
             f"<style>{replay.style()}</style></head><body class='replay-page'>"
             f"{replay.block(empty, live_url=feed_url, title=title)}<script>{replay.script()}</script></body></html>")
 
@@ -281,7 +282,7 @@ class LiveView:
     def _answer(self, h: http.server.BaseHTTPRequestHandler) -> None:
         url = urllib.parse.urlsplit(h.path)
         q = urllib.parse.parse_qs(url.query)
-        if not secrets.compare_digest((q.get("token") or [""])[0], self.token):
+        if not secrets.compare_digest((q.get("token") or [""])[0].encode("utf-8"), self.token.encode("ascii")):
             self._send(h, 403, "text/plain", b"forbidden: the live view's URL carries its token\n")
             return
         if url.path == "/":
