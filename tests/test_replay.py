@@ -61,6 +61,12 @@ def test_stepping_to_the_crash_draws_the_crashed_vehicle_crashed(replay_page: Pa
     assert not (r > 0.6 and g < 0.4 and b < 0.4), (r, g, b)
 
 
+def test_the_last_frame_draws_the_suspicions_that_hold_at_the_end(replay_page: Path, tmp_path: Path) -> None:
+    end = state_at(replay_page, tmp_path / "p", "t=1e6")  # past the end: the last frame, where play stops
+    assert end["frame"] == end["frames"] - 1 and end["crashed"] == [2]
+    assert sorted(end["vehicles"][2]["suspected_by"]) == [0, 1] and end["suspicions_drawn"] == 2
+
+
 def test_play_advances_the_replay(replay_page: Path, tmp_path: Path) -> None:
     s = state_at(replay_page, tmp_path / "p", "t=0&play", budget_ms=3000)
     assert s["t"] > 1.0

@@ -43,7 +43,7 @@ LONG_POLL_S = 1.0
 MAX_FRAMES_PER_ANSWER = 2000
 TAIL_BYTES = 8192
 """How much of the end of each companion-link tlog is read for the agent's latest suspicions."""
-OPEN_END = 1e9
+OPEN_END = replay.OPEN_END
 """The end time of a suspicion that still holds."""
 
 

@@ -41,6 +41,9 @@ MIN_STEP = 0.05
 """Never finer than this (time units) between frames."""
 CM = 100.0
 """Positions are stored as integers in 1 / CM metres."""
+OPEN_END = 1e9
+"""The end time of a suspicion that still holds when the run (or, live, the latest frame) ends: the
+replay draws [from, to) intervals, so one closed at the run's end would vanish from its last frame."""
 
 
 def frame_times(record: RunRecord, max_frames: int = MAX_FRAMES) -> np.ndarray:
@@ -103,13 +106,14 @@ def _leader_series(record: RunRecord, times: np.ndarray) -> list[list[float]]:
 
 
 def _suspicions(review: Review, end_t: float) -> list[list[float]]:
-    """[observer, suspect, from, to] for every interval an observer suspected someone."""
+    """[observer, suspect, from, to] for every interval an observer suspected someone (to = OPEN_END
+    when the suspicion still holds at the run's end)."""
     timeline = (review.series.get("detection") or {}).get("timeline") or {}
     out: list[list[float]] = []
     for p, per in timeline.items():
         for q, spans in per.items():
             for a, b in spans:
-                out.append([int(p), int(q), round(float(a), 3), round(float(min(b, end_t)), 3)])
+                out.append([int(p), int(q), round(float(a), 3), OPEN_END if b >= end_t else round(float(b), 3)])
     return out
 
 
