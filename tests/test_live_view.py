@@ -115,6 +115,39 @@ def test_the_server_is_loopback_and_wants_its_token(mission) -> None:  # type: i
         urllib.request.urlopen(view.url, timeout=2)  # the port is free again
 
 
+def test_a_page_between_two_polls_hears_that_the_run_is_over(mission) -> None:  # type: ignore[no-untyped-def]
+    import threading
+    import time
+
+    view = LiveView(mission).start()
+    view.feed.add(_status(0.5), 0.5, now=0.0)
+    base, answers, first = view.url.split("?")[0], [], threading.Event()
+
+    def page() -> None:  # polls as the page does, with a pause between answers (drawing, a slow machine)
+        since = 0
+        while True:
+            try:
+                u = json.loads(urllib.request.urlopen(f"{base}feed?token={view.token}&since={since}", timeout=5).read())
+            except OSError as exc:
+                answers.append(exc)
+                return
+            answers.append(u)
+            first.set()
+            if u["done"]:
+                return
+            since = u["next"]
+            time.sleep(0.3)
+
+    client = threading.Thread(target=page)
+    client.start()
+    assert first.wait(5)
+    view.close()  # the run ends while the page is between two requests
+    client.join(10)
+    last = answers[-1]
+    assert isinstance(last, dict) and last["done"], answers
+    assert last["events"][-1] == {"t": 0.5, "kind": "mission end", "label": "run over"}
+
+
 def test_a_token_that_is_not_ascii_is_refused_like_any_other(mission, capfd) -> None:  # type: ignore[no-untyped-def]
     view = LiveView(mission).start()
     try:

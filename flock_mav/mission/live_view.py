@@ -41,6 +41,8 @@ FRAME_WALL_S = 0.2
 LONG_POLL_S = 1.0
 """How long a /feed request waits for a new frame before answering with none."""
 MAX_FRAMES_PER_ANSWER = 2000
+CLOSE_GRACE_S = 2.0
+"""At the run's end, how long the server waits for a page that polls to be told the run is over."""
 TAIL_BYTES = 8192
 """How much of the end of each companion-link tlog is read for the agent's latest suspicions."""
 OPEN_END = replay.OPEN_END
@@ -233,6 +235,9 @@ class LiveView:
         self._worker = threading.Thread(target=self._frames, name="live-view-frames", daemon=True)
         self.error: str | None = None
         """Why the frames stopped, if they did (the run goes on either way)."""
+        self._polled = -float("inf")
+        """When a page last asked for frames (monotonic seconds)."""
+        self._told_done = threading.Event()
 
     @property
     def url(self) -> str:
@@ -270,11 +275,14 @@ class LiveView:
             self._stop.wait(FRAME_WALL_S / 2)
 
     def close(self) -> None:
-        """Tell pages the run is over, stop serving and free the port."""
+        """Tell pages the run is over, stop serving and free the port. A page that polled lately (it may be
+        between two requests) gets up to CLOSE_GRACE_S to hear it; with none open, nothing waits."""
         self._stop.set()
         self._news.set()
         self._worker.join(timeout=5)
-        self.feed.finish()
+        self.feed.finish(self.feed.t[-1] if self.feed.t else None, "run over")
+        if time.monotonic() - self._polled < LONG_POLL_S + CLOSE_GRACE_S:
+            self._told_done.wait(CLOSE_GRACE_S)
         self.server.shutdown()
         self.server.server_close()
         self._thread.join(timeout=5)
@@ -294,8 +302,12 @@ class LiveView:
             except ValueError:
                 self._send(h, 400, "text/plain", b"since: an integer frame index\n")
                 return
-            body = json.dumps(self.feed.delta(since, LONG_POLL_S), separators=(",", ":")).encode("utf-8")
-            self._send(h, 200, "application/json", body)
+            self._polled = time.monotonic()
+            answer = self.feed.delta(since, LONG_POLL_S)
+            self._send(h, 200, "application/json", json.dumps(answer, separators=(",", ":")).encode("utf-8"))
+            if answer["done"]:
+                self._told_done.set()
+            self._polled = time.monotonic()
         else:
             self._send(h, 404, "text/plain", b"not found\n")
 
