@@ -72,6 +72,12 @@ def test_play_advances_the_replay(replay_page: Path, tmp_path: Path) -> None:
     assert s["t"] > 1.0
 
 
+def test_play_stops_at_the_last_frame_and_says_so(replay_page: Path, tmp_path: Path) -> None:
+    t_last = state_at(replay_page, tmp_path / "p", "t=1e6")["t_last"]
+    s = state_at(replay_page, tmp_path / "p", f"t={t_last - 1}&play", budget_ms=1500)  # 10x: the end in 0.1 s
+    assert s["frame"] == s["frames"] - 1 and s["playing"] is False, s
+
+
 def test_an_engine_run_replays_the_same_way(tmp_path: Path) -> None:
     trace = tmp_path / "ft.jsonl"
     main(["lcm", "--algorithm", "ft", "--model", "async", "--k", "2", "--n", "5", "--steps", "600", "--crash",

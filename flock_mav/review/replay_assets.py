@@ -166,7 +166,7 @@ SCRIPT = r"""
       if (last !== null) {
         self.simT += (now - last) / 1000 * (+self.speedSel.value || 1);
         var f = self.frameAt(self.simT);
-        if (f >= self.n() - 1 && !self.root.dataset.live) { self.draw(self.n() - 1); self.setPlaying(false); return; }
+        if (f >= self.n() - 1 && !self.root.dataset.live) { self.setPlaying(false); self.draw(self.n() - 1); return; }
         if (f !== self.frame) { self.draw(f); }
       }
       last = now;
