@@ -99,3 +99,19 @@ def test_mode_names_follow_the_autopilot_and_the_vehicle_type() -> None:
     assert mode_text(3, 12, 217, 2) == "ALT_HOLD"  # ArduSub
     assert mode_text(12, 2, 157, 0x04040000) == "MISSION" and mode_text(12, 2, 157, 0x00030000) == "POSCTL"  # PX4
     assert mode_text(3, 2, 217, 99) == "MODE(99)"
+
+
+def test_a_run_cut_short_ends_where_its_logs_end_not_at_its_duration(tmp_path: Path) -> None:
+    import json
+
+    from test_review_dialect import MISSION, write_run
+
+    def events(name: str, duration: float, **summary: object) -> list[tuple[str, float, str]]:
+        folder = write_run(tmp_path / name, MISSION.replace("duration_s = 6.0", f"duration_s = {duration}"))
+        (folder / "summary.json").write_text(json.dumps({"mission": "dialect-test", "handover_t_s": 1.0, **summary}))
+        (record,) = load_runs([folder])
+        return [(e["kind"], e["t"], e["label"]) for e in mission_events(review(record)) if e["kind"] == "mission end"]
+
+    assert events("flown", 4.0) == [("mission end", 5.0, "mission over: landing")]
+    assert events("cut", 60.0, interrupted="SIGTERM") == [("mission end", 6.02, "stopped: interrupted by SIGTERM")]
+    assert events("unreached", 60.0) == []  # the logs end before the mission would have: no end is made up

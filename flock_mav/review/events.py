@@ -49,7 +49,12 @@ def mission_events(review: Review) -> list[dict[str, Any]]:
     if hand is not None:
         out.append({"t": hand, "kind": "handover", "label": "handover to the agents"})
         duration = _duration_s(rec.mission_text)
-        if duration is not None:
+        stopped = summary.get("error") or (f"interrupted by {summary['interrupted']}" if summary.get("interrupted")
+                                           else None)
+        if stopped:  # cut short: it ended where its logs end (or at its duration, whichever came first)
+            end = rec.end_t if duration is None else min(hand + duration, rec.end_t)
+            out.append({"t": end, "kind": "mission end", "label": f"stopped: {stopped}"})
+        elif duration is not None and hand + duration <= rec.end_t:
             out.append({"t": hand + duration, "kind": "mission end", "label": "mission over: landing"})
     for c in rec.crashes:
         out.append({"t": c.t, "kind": "crash", "label": f"crash of {rec.label(c.robot)}", "robot": c.robot})
