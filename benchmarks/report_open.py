@@ -16,6 +16,7 @@ same for an empty page. Target: the report opens in under 3 s.
 from __future__ import annotations
 
 import argparse
+import os
 import re
 import shutil
 import statistics
@@ -45,8 +46,11 @@ def _open(url: str, profile: Path) -> tuple[float, str]:
     args = [_chromium(), "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
             "--disable-background-networking", "--disable-component-update", "--disable-sync", "--hide-scrollbars",
             f"--user-data-dir={profile}", "--window-size=1400,900", "--dump-dom", url]
+    home = profile.with_name(profile.name + "-home")  # its crash reports and caches too, not the user's HOME
+    env = {**os.environ, "HOME": str(home), "XDG_CONFIG_HOME": str(home / ".config"),
+           "XDG_CACHE_HOME": str(home / ".cache")}
     t0 = time.monotonic()
-    p = subprocess.run(args, capture_output=True, text=True, timeout=120, check=True)
+    p = subprocess.run(args, capture_output=True, text=True, timeout=120, check=True, env=env)
     return time.monotonic() - t0, p.stdout
 
 

@@ -1,11 +1,14 @@
 """Headless Chromium for browser tests: the page's DOM after its scripts ran, or a screenshot.
 
 Debian's `chromium` package, driven by its command line only (no driver, no download). Tests skip,
-saying why, where it is missing. Every profile lives in the test's own tmp_path.
+saying why, where it is missing. Every profile lives in the test's own tmp_path, and so does the
+HOME Chromium sees (its crash reports and dconf cache would otherwise go to the user's ~/.config and
+~/.cache).
 """
 
 from __future__ import annotations
 
+import os
 import re
 import shutil
 import subprocess
@@ -34,10 +37,17 @@ def _args(profile: Path, budget_ms: int, size: tuple[int, int]) -> list[str]:
             f"--virtual-time-budget={budget_ms}"]
 
 
+def env(profile: Path) -> dict[str, str]:
+    """The environment for a Chromium whose profile is `profile`: HOME and the XDG folders beside it."""
+    home = profile.with_name(profile.name + "-home")
+    return {**os.environ, "HOME": str(home), "XDG_CONFIG_HOME": str(home / ".config"),
+            "XDG_CACHE_HOME": str(home / ".cache")}
+
+
 def dump_dom(url: str, profile: Path, budget_ms: int = 3000, size: tuple[int, int] = SIZE) -> str:
     """The serialized DOM of `url` once `budget_ms` of virtual time has passed (scripts have run)."""
     p = subprocess.run([*_args(profile, budget_ms, size), "--dump-dom", url], capture_output=True, text=True,
-                       timeout=TIMEOUT_S, check=False)
+                       timeout=TIMEOUT_S, check=False, env=env(profile))
     assert p.returncode == 0 and "<html" in p.stdout, p.stderr[-2000:]
     return p.stdout
 
@@ -45,7 +55,7 @@ def dump_dom(url: str, profile: Path, budget_ms: int = 3000, size: tuple[int, in
 def screenshot(url: str, png: Path, profile: Path, budget_ms: int = 3000, size: tuple[int, int] = SIZE) -> Path:
     """A PNG of the first screen of `url`."""
     p = subprocess.run([*_args(profile, budget_ms, size), f"--screenshot={png}", url], capture_output=True,
-                       text=True, timeout=TIMEOUT_S, check=False)
+                       text=True, timeout=TIMEOUT_S, check=False, env=env(profile))
     assert p.returncode == 0 and png.exists(), p.stderr[-2000:]
     return png
 

@@ -96,3 +96,8 @@ def test_browser_tests_skip_saying_why_without_chromium(monkeypatch: pytest.Monk
     monkeypatch.setenv("PATH", str(tmp_path))  # a PATH with no chromium on it
     with pytest.raises(pytest.skip.Exception, match="no chromium on PATH"):
         browser.dump_dom("about:blank", tmp_path / "p")
+
+
+def test_the_browser_keeps_its_own_files_in_tmp_path(report_page: Path, tmp_path: Path) -> None:
+    dump_dom(file_url(report_page), tmp_path / "p", 500)
+    assert (tmp_path / "p-home" / ".config" / "chromium").is_dir()  # its crash reports: not in the user's HOME
