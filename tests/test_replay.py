@@ -124,3 +124,22 @@ def test_large_swarms_get_fewer_frames() -> None:
     big = frame_times(rec(100))
     assert len(big) == MAX_POSITIONS // 100 and big[0] == 0.0 and big[-1] == 600.0
     assert np.allclose(np.diff(big), 600.0 / (len(big) - 1))
+
+
+def test_the_trajectory_plot_colours_each_vehicle_as_the_replay_does(tmp_path: Path) -> None:
+    from matplotlib.colors import to_hex
+
+    from flock_mav.review import plots
+    from flock_mav.review.analyze import review
+    from flock_mav.review.load import load_runs
+    from flock_mav.review.replay_assets import VEHICLE_COLORS
+
+    trace = tmp_path / "mr.jsonl"
+    main(["lcm", "--algorithm", "move-right", "--n", "5", "--steps", "20", "--trace", str(trace)])
+    rv = review(load_runs([trace])[0])
+    lines = {ln.get_label(): to_hex(ln.get_color()) for ln in plots.trajectories(rv).axes[0].lines}
+    assert [lines[rv.record.label(r)] for r in rv.record.robots] == list(VEHICLE_COLORS[:5])
+    assert "#d62728" not in lines.values()  # red is the crashes' colour
+    from flock_mav.review.replay import script
+
+    assert f"var COLORS = {json.dumps(list(VEHICLE_COLORS))};" in script()  # one palette for both

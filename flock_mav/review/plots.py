@@ -20,6 +20,7 @@ from matplotlib.figure import Figure
 from flock_mav.plot import draw_obstacles
 from flock_mav.review.analyze import Review
 from flock_mav.review.events import mission_events
+from flock_mav.review.replay_assets import VEHICLE_COLORS
 
 DPI = 100
 
@@ -63,11 +64,12 @@ def trajectories(review: Review) -> Figure | None:
     ax = fig.add_subplot(1, 1, 1)
     draw_obstacles(ax, rec.obstacles)
     many = len(rec.robots) > 12
-    for r in rec.robots:
+    for i, r in enumerate(rec.robots):
         tr = rec.tracks.get(r)
         if tr is None or len(tr.t) == 0:
             continue
-        line = ax.plot(tr.xy_m[:, 0], tr.xy_m[:, 1], lw=0.8, zorder=2, label=None if many else rec.label(r))[0]
+        line = ax.plot(tr.xy_m[:, 0], tr.xy_m[:, 1], lw=0.8, zorder=2, label=None if many else rec.label(r),
+                       color=VEHICLE_COLORS[i % len(VEHICLE_COLORS)])[0]
         ax.scatter(*tr.xy_m[0], s=14, color=line.get_color(), zorder=3)
         ax.scatter(*tr.xy_m[-1], marker=">", s=20, color=line.get_color(), zorder=3)
     det = (review.metrics.get("detection") or {}).get("per_crash", [])

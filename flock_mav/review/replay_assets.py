@@ -5,6 +5,14 @@ Plain JavaScript and CSS, no library: every `.replay` block of a page is started
 data, or, with `data-live`, from a URL it polls (the live view).
 """
 
+import json
+
+VEHICLE_COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22",
+                  "#7f7f7f", "#393b79", "#637939", "#8c6d31", "#843c39", "#7b4173", "#3182bd", "#e6550d",
+                  "#31a354", "#756bb1", "#636363", "#6baed6")
+"""Vehicle i's colour (i-th robot of the run, cyclic) in the replay and in the report's trajectory plot; no red,
+which marks crashes."""
+
 STYLE = """
 .replay { background: #fff; border-radius: 6px; padding: 8px 10px; box-shadow: 0 1px 3px rgba(0,0,0,.08); }
 .replay h3 { margin: 0 0 6px 0; font-size: 0.95em; }
@@ -31,9 +39,7 @@ body.replay-page { font-family: system-ui, -apple-system, "Segoe UI", sans-serif
 SCRIPT = r"""
 (function () {
   'use strict';
-  var COLORS = ['#1f77b4', '#ff7f0e', '#2ca02c', '#9467bd', '#8c564b', '#e377c2', '#17becf', '#bcbd22',
-                '#7f7f7f', '#393b79', '#637939', '#8c6d31', '#843c39', '#7b4173', '#3182bd', '#e6550d',
-                '#31a354', '#756bb1', '#636363', '#6baed6'];
+  var COLORS = VEHICLE_COLORS_JSON;
   var CRASH = '#d0342c', FALSE_SUSPICION = '#f28e2b', LEADER = '#e0a800';
 
   function niceStep(span) {
@@ -355,4 +361,4 @@ SCRIPT = r"""
   }
   if (document.readyState === 'loading') { document.addEventListener('DOMContentLoaded', start); } else { start(); }
 })();
-"""
+""".replace("VEHICLE_COLORS_JSON", json.dumps(list(VEHICLE_COLORS)))
