@@ -143,3 +143,16 @@ def test_the_trajectory_plot_colours_each_vehicle_as_the_replay_does(tmp_path: P
     from flock_mav.review.replay import script
 
     assert f"var COLORS = {json.dumps(list(VEHICLE_COLORS))};" in script()  # one palette for both
+
+
+def test_a_log_without_positions_has_no_replay_and_says_so(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    from pymavlink.dialects.v20 import ardupilotmega as apm
+    from test_review_tlog import pack, rec, write
+
+    mav = apm.MAVLink(None, srcSystem=1, srcComponent=1)
+    log = write(tmp_path / "heartbeats.tlog", [rec(float(k), pack(mav, mav.heartbeat_encode(2, 3, 1, 0, 4, 3)))
+                                                 for k in range(10)])
+    assert main(["review", str(log), "--replay", str(tmp_path / "r.html")]) == 2
+    assert "no vehicle positions" in capsys.readouterr().err and not (tmp_path / "r.html").exists()
+    assert main(["review", str(log), "--html", str(tmp_path / "report.html")]) == 0  # the report leaves it out
+    assert "data-probe='replay'" not in (tmp_path / "report.html").read_text()

@@ -20,10 +20,12 @@ import json
 import math
 from collections import Counter
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from flock_mav.errors import ParameterError
 from flock_mav.obstacles import ConvexPolygon, Disc, Obstacle
 from flock_mav.review import replay_assets
 from flock_mav.review.analyze import Review
@@ -147,8 +149,13 @@ def _targets(record: RunRecord, times: np.ndarray) -> dict[str, list[list[int | 
 
 def replay_data(review: Review, events: list[dict[str, Any]] | None = None,
                 max_frames: int = MAX_FRAMES) -> dict[str, Any]:
-    """The replay's data document (JSON-able): frames, crashes, suspicions, leader, targets, map."""
+    """The replay's data document (JSON-able): frames, crashes, suspicions, leader, targets, map.
+    A run without positions has nothing to replay: ParameterError, not an empty animation."""
     rec = review.record
+    if not rec.tracks:
+        raise ParameterError("--replay", "these logs hold no vehicle positions (GLOBAL_POSITION_INT, "
+                             "LOCAL_POSITION_NED or the simulator's ground truth): nothing to replay",
+                             ", ".join(Path(p).name for p in rec.paths) or None)
     times = frame_times(rec, max_frames)
     pos = rec.positions_at(times) if rec.robots else np.zeros((len(times), 0, 2))
     doc: dict[str, Any] = {
