@@ -192,3 +192,21 @@ def test_the_live_page_updates_while_a_mission_flies(tmp_path: Path) -> None:
         assert run.leftovers() == []
     finally:
         run.cleanup()
+
+
+def test_a_page_whose_server_is_gone_says_so_and_stops_asking(tmp_path: Path) -> None:
+    import socket
+
+    from flock_mav.review import replay
+
+    with socket.socket() as s:  # a port nobody serves
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    empty = {"format": replay.REPLAY_FORMAT, "version": replay.REPLAY_VERSION, "time_unit": "s", "robots": [0],
+             "labels": ["vehicle 0"], "t": [], "x": [[]], "y": [[]], "scale": replay.CM, "events": []}
+    page = tmp_path / "live.html"
+    page.write_text(f"<!DOCTYPE html><html><body>{replay.block(empty, live_url=f'http://127.0.0.1:{port}/feed?token=t')}"
+                    f"<script>{replay.script()}</script></body></html>")
+    dom = dump_dom(page.resolve().as_uri(), tmp_path / "profile", budget_ms=5000)
+    assert "data-lost=\"true\"" in dom
+    assert "the live view stopped answering" in re.search(r'class="replay-time">([^<]*)<', dom).group(1)

@@ -41,6 +41,7 @@ SCRIPT = r"""
   'use strict';
   var COLORS = VEHICLE_COLORS_JSON;
   var CRASH = '#d0342c', FALSE_SUSPICION = '#f28e2b', LEADER = '#e0a800';
+  var LOST_AFTER = 3;  // live: failed polls in a row (a second apart) before the page says the server is gone
 
   function niceStep(span) {
     var raw = span / 8, p = Math.pow(10, Math.floor(Math.log10(raw))), m = raw / p;
@@ -348,8 +349,15 @@ SCRIPT = r"""
       if (self.n()) { self.draw(self.follow ? self.n() - 1 : self.frame); }
       else { self.timeEl.textContent = u.done ? 'the run ended before the handover' : 'waiting for the handover ...'; }
       if (u.done) { self.timeEl.textContent += '  (run over)'; }
+      self.failures = 0;
       if (!u.done) { self.poll(u.next); }
-    }).catch(function () { window.setTimeout(function () { self.poll(since); }, 1000); });
+    }).catch(function () {  // the server went away (the runner was stopped or killed): say so, stop asking
+      self.failures = (self.failures || 0) + 1;
+      if (self.failures < LOST_AFTER) { window.setTimeout(function () { self.poll(since); }, 1000); return; }
+      if (self.n()) { self.draw(self.frame); }
+      self.root.dataset.lost = 'true';
+      self.timeEl.textContent += '  (the live view stopped answering: the run is over or was stopped)';
+    });
   };
 
   function start() {
