@@ -101,3 +101,14 @@ def test_browser_tests_skip_saying_why_without_chromium(monkeypatch: pytest.Monk
 def test_the_browser_keeps_its_own_files_in_tmp_path(report_page: Path, tmp_path: Path) -> None:
     dump_dom(file_url(report_page), tmp_path / "p", 500)
     assert (tmp_path / "p-home" / ".config" / "chromium").is_dir()  # its crash reports: not in the user's HOME
+
+
+def test_one_log_is_one_file(tmp_path: Path) -> None:
+    from pymavlink.dialects.v20 import ardupilotmega as apm
+    from test_review_tlog import pack, rec
+
+    mav = apm.MAVLink(None, srcSystem=1, srcComponent=1)
+    log = write(tmp_path / "hb.tlog", [rec(float(k), pack(mav, mav.heartbeat_encode(2, 3, 1, 0, 4, 3)))
+                                       for k in range(5)])
+    assert main(["review", str(log), "--html", str(tmp_path / "r.html")]) == 0
+    assert "<summary>Logs: 1 file, all complete</summary>" in (tmp_path / "r.html").read_text()

@@ -228,7 +228,8 @@ def _logs_block(rv: Review) -> str:
     if not notes and not rv.record.remarks:
         return ""
     bad = sum(1 for n in notes if n.status != "complete" or n.skipped_bytes)
-    head = f"Logs: {len(notes)} files" + (f", {bad} damaged" if bad else ", all complete")
+    head = f"Logs: {len(notes)} file{'' if len(notes) == 1 else 's'}" + (f", {bad} damaged" if bad else
+                                                                         ", all complete")
     out = [f"<details data-probe='logs'{' open' if bad else ''}><summary>{_esc(head)}</summary><table>"]
     for note in notes:
         cls = "" if note.status == "complete" and not note.skipped_bytes else " class='warn'"
