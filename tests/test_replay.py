@@ -73,7 +73,7 @@ def test_play_advances_the_replay(replay_page: Path, tmp_path: Path) -> None:
 
 
 def test_play_stops_at_the_last_frame_and_says_so(replay_page: Path, tmp_path: Path) -> None:
-    t_last = state_at(replay_page, tmp_path / "p", "t=1e6")["t_last"]
+    t_last = json.loads(re.search(r"class='replay-data'>(.*?)</script>", replay_page.read_text()).group(1))["t"][-1]
     s = state_at(replay_page, tmp_path / "p", f"t={t_last - 1}&play", budget_ms=1500)  # 10x: the end in 0.1 s
     assert s["frame"] == s["frames"] - 1 and s["playing"] is False, s
 
