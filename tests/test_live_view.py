@@ -115,6 +115,60 @@ def test_the_server_is_loopback_and_wants_its_token(mission) -> None:  # type: i
         urllib.request.urlopen(view.url, timeout=2)  # the port is free again
 
 
+def test_a_page_between_two_polls_hears_that_the_run_is_over(mission) -> None:  # type: ignore[no-untyped-def]
+    import threading
+    import time
+
+    view = LiveView(mission).start()
+    view.feed.add(_status(0.5), 0.5, now=0.0)
+    base, answers, first = view.url.split("?")[0], [], threading.Event()
+
+    def page() -> None:  # polls as the page does, with a pause between answers (drawing, a slow machine)
+        since = 0
+        while True:
+            try:
+                u = json.loads(urllib.request.urlopen(f"{base}feed?token={view.token}&since={since}", timeout=5).read())
+            except OSError as exc:
+                answers.append(exc)
+                return
+            answers.append(u)
+            first.set()
+            if u["done"]:
+                return
+            since = u["next"]
+            time.sleep(0.3)
+
+    client = threading.Thread(target=page)
+    client.start()
+    assert first.wait(5)
+    view.close()  # the run ends while the page is between two requests
+    client.join(10)
+    last = answers[-1]
+    assert isinstance(last, dict) and last["done"], answers
+    assert last["events"][-1] == {"t": 0.5, "kind": "mission end", "label": "run over"}
+
+
+def test_a_token_that_is_not_ascii_is_refused_like_any_other(mission, capfd) -> None:  # type: ignore[no-untyped-def]
+    view = LiveView(mission).start()
+    try:
+        base = view.url.split("?")[0]
+        with pytest.raises(urllib.error.HTTPError) as e:
+            urllib.request.urlopen(base + "?token=%C3%A9" + view.token[1:], timeout=5)
+        assert e.value.code == 403
+    finally:
+        view.close()
+    assert "Traceback" not in capfd.readouterr().err  # nothing lands in the run's own output
+
+
+def test_the_live_page_escapes_the_missions_name(tmp_path: Path) -> None:
+    from flock_mav.mission.live_view import page
+
+    text = write_mission(tmp_path, 6).read_text().replace('name = "slice"', "name = \"</title><i>x</i> & 'q'\"")
+    (tmp_path / "m.toml").write_text(text)
+    html = page(LiveFeed(load_mission(tmp_path / "m.toml")), "/feed?token=t")
+    assert "<i>" not in html and "<title>&lt;/title&gt;&lt;i&gt;x&lt;/i&gt; &amp; &#x27;q&#x27;: live</title>" in html
+
+
 @pytest.mark.slow
 def test_the_live_page_updates_while_a_mission_flies(tmp_path: Path) -> None:
     # 10 s of mission at 2x: 5 s of flight for the browser to start and watch, on a loaded machine too
@@ -138,3 +192,21 @@ def test_the_live_page_updates_while_a_mission_flies(tmp_path: Path) -> None:
         assert run.leftovers() == []
     finally:
         run.cleanup()
+
+
+def test_a_page_whose_server_is_gone_says_so_and_stops_asking(tmp_path: Path) -> None:
+    import socket
+
+    from flock_mav.review import replay
+
+    with socket.socket() as s:  # a port nobody serves
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    empty = {"format": replay.REPLAY_FORMAT, "version": replay.REPLAY_VERSION, "time_unit": "s", "robots": [0],
+             "labels": ["vehicle 0"], "t": [], "x": [[]], "y": [[]], "scale": replay.CM, "events": []}
+    page = tmp_path / "live.html"
+    page.write_text(f"<!DOCTYPE html><html><body>{replay.block(empty, live_url=f'http://127.0.0.1:{port}/feed?token=t')}"
+                    f"<script>{replay.script()}</script></body></html>")
+    dom = dump_dom(page.resolve().as_uri(), tmp_path / "profile", budget_ms=5000)
+    assert "data-lost=\"true\"" in dom
+    assert "the live view stopped answering" in re.search(r'class="replay-time">([^<]*)<', dom).group(1)

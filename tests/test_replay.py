@@ -61,9 +61,21 @@ def test_stepping_to_the_crash_draws_the_crashed_vehicle_crashed(replay_page: Pa
     assert not (r > 0.6 and g < 0.4 and b < 0.4), (r, g, b)
 
 
+def test_the_last_frame_draws_the_suspicions_that_hold_at_the_end(replay_page: Path, tmp_path: Path) -> None:
+    end = state_at(replay_page, tmp_path / "p", "t=1e6")  # past the end: the last frame, where play stops
+    assert end["frame"] == end["frames"] - 1 and end["crashed"] == [2]
+    assert sorted(end["vehicles"][2]["suspected_by"]) == [0, 1] and end["suspicions_drawn"] == 2
+
+
 def test_play_advances_the_replay(replay_page: Path, tmp_path: Path) -> None:
     s = state_at(replay_page, tmp_path / "p", "t=0&play", budget_ms=3000)
     assert s["t"] > 1.0
+
+
+def test_play_stops_at_the_last_frame_and_says_so(replay_page: Path, tmp_path: Path) -> None:
+    t_last = json.loads(re.search(r"class='replay-data'>(.*?)</script>", replay_page.read_text()).group(1))["t"][-1]
+    s = state_at(replay_page, tmp_path / "p", f"t={t_last - 1}&play", budget_ms=1500)  # 10x: the end in 0.1 s
+    assert s["frame"] == s["frames"] - 1 and s["playing"] is False, s
 
 
 def test_an_engine_run_replays_the_same_way(tmp_path: Path) -> None:
@@ -112,3 +124,35 @@ def test_large_swarms_get_fewer_frames() -> None:
     big = frame_times(rec(100))
     assert len(big) == MAX_POSITIONS // 100 and big[0] == 0.0 and big[-1] == 600.0
     assert np.allclose(np.diff(big), 600.0 / (len(big) - 1))
+
+
+def test_the_trajectory_plot_colours_each_vehicle_as_the_replay_does(tmp_path: Path) -> None:
+    from matplotlib.colors import to_hex
+
+    from flock_mav.review import plots
+    from flock_mav.review.analyze import review
+    from flock_mav.review.load import load_runs
+    from flock_mav.review.replay_assets import VEHICLE_COLORS
+
+    trace = tmp_path / "mr.jsonl"
+    main(["lcm", "--algorithm", "move-right", "--n", "5", "--steps", "20", "--trace", str(trace)])
+    rv = review(load_runs([trace])[0])
+    lines = {ln.get_label(): to_hex(ln.get_color()) for ln in plots.trajectories(rv).axes[0].lines}
+    assert [lines[rv.record.label(r)] for r in rv.record.robots] == list(VEHICLE_COLORS[:5])
+    assert "#d62728" not in lines.values()  # red is the crashes' colour
+    from flock_mav.review.replay import script
+
+    assert f"var COLORS = {json.dumps(list(VEHICLE_COLORS))};" in script()  # one palette for both
+
+
+def test_a_log_without_positions_has_no_replay_and_says_so(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    from pymavlink.dialects.v20 import ardupilotmega as apm
+    from test_review_tlog import pack, rec, write
+
+    mav = apm.MAVLink(None, srcSystem=1, srcComponent=1)
+    log = write(tmp_path / "heartbeats.tlog", [rec(float(k), pack(mav, mav.heartbeat_encode(2, 3, 1, 0, 4, 3)))
+                                                 for k in range(10)])
+    assert main(["review", str(log), "--replay", str(tmp_path / "r.html")]) == 2
+    assert "no vehicle positions" in capsys.readouterr().err and not (tmp_path / "r.html").exists()
+    assert main(["review", str(log), "--html", str(tmp_path / "report.html")]) == 0  # the report leaves it out
+    assert "data-probe='replay'" not in (tmp_path / "report.html").read_text()

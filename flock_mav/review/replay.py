@@ -20,10 +20,12 @@ import json
 import math
 from collections import Counter
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from flock_mav.errors import ParameterError
 from flock_mav.obstacles import ConvexPolygon, Disc, Obstacle
 from flock_mav.review import replay_assets
 from flock_mav.review.analyze import Review
@@ -41,6 +43,9 @@ MIN_STEP = 0.05
 """Never finer than this (time units) between frames."""
 CM = 100.0
 """Positions are stored as integers in 1 / CM metres."""
+OPEN_END = 1e9
+"""The end time of a suspicion that still holds when the run (or, live, the latest frame) ends: the
+replay draws [from, to) intervals, so one closed at the run's end would vanish from its last frame."""
 
 
 def frame_times(record: RunRecord, max_frames: int = MAX_FRAMES) -> np.ndarray:
@@ -103,13 +108,14 @@ def _leader_series(record: RunRecord, times: np.ndarray) -> list[list[float]]:
 
 
 def _suspicions(review: Review, end_t: float) -> list[list[float]]:
-    """[observer, suspect, from, to] for every interval an observer suspected someone."""
+    """[observer, suspect, from, to] for every interval an observer suspected someone (to = OPEN_END
+    when the suspicion still holds at the run's end)."""
     timeline = (review.series.get("detection") or {}).get("timeline") or {}
     out: list[list[float]] = []
     for p, per in timeline.items():
         for q, spans in per.items():
             for a, b in spans:
-                out.append([int(p), int(q), round(float(a), 3), round(float(min(b, end_t)), 3)])
+                out.append([int(p), int(q), round(float(a), 3), OPEN_END if b >= end_t else round(float(b), 3)])
     return out
 
 
@@ -143,8 +149,13 @@ def _targets(record: RunRecord, times: np.ndarray) -> dict[str, list[list[int | 
 
 def replay_data(review: Review, events: list[dict[str, Any]] | None = None,
                 max_frames: int = MAX_FRAMES) -> dict[str, Any]:
-    """The replay's data document (JSON-able): frames, crashes, suspicions, leader, targets, map."""
+    """The replay's data document (JSON-able): frames, crashes, suspicions, leader, targets, map.
+    A run without positions has nothing to replay: ParameterError, not an empty animation."""
     rec = review.record
+    if not rec.tracks:
+        raise ParameterError("--replay", "these logs hold no vehicle positions (GLOBAL_POSITION_INT, "
+                             "LOCAL_POSITION_NED or the simulator's ground truth): nothing to replay",
+                             ", ".join(Path(p).name for p in rec.paths) or None)
     times = frame_times(rec, max_frames)
     pos = rec.positions_at(times) if rec.robots else np.zeros((len(times), 0, 2))
     doc: dict[str, Any] = {

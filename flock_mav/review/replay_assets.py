@@ -5,6 +5,14 @@ Plain JavaScript and CSS, no library: every `.replay` block of a page is started
 data, or, with `data-live`, from a URL it polls (the live view).
 """
 
+import json
+
+VEHICLE_COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22",
+                  "#7f7f7f", "#393b79", "#637939", "#8c6d31", "#843c39", "#7b4173", "#3182bd", "#e6550d",
+                  "#31a354", "#756bb1", "#636363", "#6baed6")
+"""Vehicle i's colour (i-th robot of the run, cyclic) in the replay and in the report's trajectory plot; no red,
+which marks crashes."""
+
 STYLE = """
 .replay { background: #fff; border-radius: 6px; padding: 8px 10px; box-shadow: 0 1px 3px rgba(0,0,0,.08); }
 .replay h3 { margin: 0 0 6px 0; font-size: 0.95em; }
@@ -31,10 +39,9 @@ body.replay-page { font-family: system-ui, -apple-system, "Segoe UI", sans-serif
 SCRIPT = r"""
 (function () {
   'use strict';
-  var COLORS = ['#1f77b4', '#ff7f0e', '#2ca02c', '#9467bd', '#8c564b', '#e377c2', '#17becf', '#bcbd22',
-                '#7f7f7f', '#393b79', '#637939', '#8c6d31', '#843c39', '#7b4173', '#3182bd', '#e6550d',
-                '#31a354', '#756bb1', '#636363', '#6baed6'];
+  var COLORS = VEHICLE_COLORS_JSON;
   var CRASH = '#d0342c', FALSE_SUSPICION = '#f28e2b', LEADER = '#e0a800';
+  var LOST_AFTER = 3;  // live: failed polls in a row (a second apart) before the page says the server is gone
 
   function niceStep(span) {
     var raw = span / 8, p = Math.pow(10, Math.floor(Math.log10(raw))), m = raw / p;
@@ -166,7 +173,7 @@ SCRIPT = r"""
       if (last !== null) {
         self.simT += (now - last) / 1000 * (+self.speedSel.value || 1);
         var f = self.frameAt(self.simT);
-        if (f >= self.n() - 1 && !self.root.dataset.live) { self.draw(self.n() - 1); self.setPlaying(false); return; }
+        if (f >= self.n() - 1 && !self.root.dataset.live) { self.setPlaying(false); self.draw(self.n() - 1); return; }
         if (f !== self.frame) { self.draw(f); }
       }
       last = now;
@@ -342,8 +349,15 @@ SCRIPT = r"""
       if (self.n()) { self.draw(self.follow ? self.n() - 1 : self.frame); }
       else { self.timeEl.textContent = u.done ? 'the run ended before the handover' : 'waiting for the handover ...'; }
       if (u.done) { self.timeEl.textContent += '  (run over)'; }
+      self.failures = 0;
       if (!u.done) { self.poll(u.next); }
-    }).catch(function () { window.setTimeout(function () { self.poll(since); }, 1000); });
+    }).catch(function () {  // the server went away (the runner was stopped or killed): say so, stop asking
+      self.failures = (self.failures || 0) + 1;
+      if (self.failures < LOST_AFTER) { window.setTimeout(function () { self.poll(since); }, 1000); return; }
+      if (self.n()) { self.draw(self.frame); }
+      self.root.dataset.lost = 'true';
+      self.timeEl.textContent += '  (the live view stopped answering: the run is over or was stopped)';
+    });
   };
 
   function start() {
@@ -355,4 +369,4 @@ SCRIPT = r"""
   }
   if (document.readyState === 'loading') { document.addEventListener('DOMContentLoaded', start); } else { start(); }
 })();
-"""
+""".replace("VEHICLE_COLORS_JSON", json.dumps(list(VEHICLE_COLORS)))
