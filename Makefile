@@ -27,7 +27,7 @@ lint: $(STAMP)
 	$(BIN)/ruff check .
 
 test: bytecode lint
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n 2 --dist loadgroup
 
 # Every benchmark but the hour-long soak (`make soak`); benchmarks/_*.py are their shared helpers.
 bench: bytecode

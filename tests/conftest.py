@@ -1,8 +1,10 @@
-"""Shared test settings: hypothesis profiles sized for a 2-core CI machine."""
+"""Shared test settings: hypothesis profiles sized for a 2-core CI machine, signals as from a terminal,
+and tests that share a costly fixture kept on one pytest-xdist worker."""
 
 import os
 import signal
 
+import pytest
 from hypothesis import HealthCheck, settings
 
 settings.register_profile("ci", max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -23,3 +25,22 @@ def _stop_signals_as_from_a_terminal() -> None:
 
 
 _stop_signals_as_from_a_terminal()
+
+
+SHARED_SCOPES = ("module", "package", "session")
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(config, items):
+    """`make test` runs on two workers (`-n 2 --dist loadgroup`): tests that use one of our module- or
+    session-scoped fixtures (a flown run, a reviewed log) go to one worker, so the fixture is made once;
+    every other test is dealt out one by one (the shipped missions fly side by side)."""
+    for item in items:
+        info = getattr(item, "_fixtureinfo", None)
+        if info is None:
+            continue
+        for name in info.names_closure:
+            defs = info.name2fixturedefs.get(name)
+            if defs and defs[-1].baseid and defs[-1].scope in SHARED_SCOPES:  # baseid "": pytest's own
+                item.add_marker(pytest.mark.xdist_group(item.module.__name__))
+                break
