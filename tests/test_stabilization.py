@@ -86,7 +86,7 @@ def test_6_4_2_fr_mc_cannot_self_stabilize_in_ssync_fast_resets_slow_keeps_other
     resets = {}
     gst = cfg.corruptions[0].gst_t
     for e in res.events:
-        if e["event"] == "compute" and e["report"]["values"].get("phase") == "reset" and e["t"] >= gst:
+        if e["event"] == "compute" and "trigger" in e["report"]["values"] and e["t"] >= gst:
             resets.setdefault(e["robot"], (e["t"], e["report"]["leader"]))
     assert resets[1][0] > max(t for r, (t, _) in resets.items() if r != 1)  # robot 1 resets last...
     assert resets[1][1] == 5 and {lead for r, (_, lead) in resets.items() if r != 1} == {0}  # ...ranking 5 first
@@ -94,20 +94,32 @@ def test_6_4_2_fr_mc_cannot_self_stabilize_in_ssync_fast_resets_slow_keeps_other
     assert last[1] == 5 and {last[r] for r in range(cfg.n) if r != 1} == {0}  # and it never heals
 
 
-def test_algorithm_12_as_printed_resets_forever_and_never_forms():
-    """Line 8 resets whenever the robots are not an approximate formation; Reset leaves them so;
-    with no grace period they reset at every activation (FSYNC, random start)."""
-    phases = {}
-    for grace in (False, True):
-        res = run(EngineConfig(algorithm="fr-mc", params=FRParams(k=1, reset_grace=grace, motion="hold"), n=5,
-                               model="fsync", k=1, seed=3, layout="random", activations=5 * 150))
-        computes = [e["report"] for e in res.events if e["event"] == "compute"]
-        phases[grace] = [c["values"]["phase"] for c in computes[-25:]]
-        lead = computes[-1]["leader"]
-        order = [lead] + [r for r in range(5) if r != lead]
-        phases[grace].append(d_distance(res.positions[order], 0, 1.0))
-    assert set(phases[False][:-1]) == {"reset"} and phases[False][-1] > 1.0
-    assert "reset" not in phases[True][:-1] and phases[True][-1] <= 0.5
+def _fsync_random_start(reading, grace):
+    res = run(EngineConfig(algorithm="fr-mc", params=FRParams(k=1, reset_reading=reading, reset_grace=grace,
+                                                              motion="hold"),
+                           n=5, model="fsync", k=1, seed=3, layout="random", activations=5 * 150))
+    computes = [e["report"] for e in res.events if e["event"] == "compute"]
+    lead = computes[-1]["leader"]
+    order = [lead] + [r for r in range(5) if r != lead]
+    return [c["values"]["phase"] for c in computes[-25:]], d_distance(res.positions[order], 0, 1.0)
+
+
+def test_algorithm_12_thesis_reading_forms_without_a_grace_period():
+    """Algorithm 12 is the rank step: after Reset and Assign_Rank the robot makes its leader or
+    follower move in the same activation; the robots form (FSYNC, random start, line 8 as printed)."""
+    assert FRParams().reset_reading == "thesis" and not FRParams().grace_after_reset
+    phases, d = _fsync_random_start("thesis", None)
+    assert "reset" not in phases and set(phases) <= {"leader", "follower"} and d <= 0.01
+
+
+def test_algorithm_12_spread_reading_resets_forever_without_its_grace_period():
+    """Our first reading (the activation's Move is Reset's): line 8 fires at every activation on the
+    configuration Reset leaves, and the robots never form unless the grace period is on."""
+    assert FRParams(reset_reading="spread").grace_after_reset
+    phases, d = _fsync_random_start("spread", False)
+    assert set(phases) == {"reset"} and d > 1.0
+    phases, d = _fsync_random_start("spread", None)
+    assert "reset" not in phases and d <= 0.5
 
 
 def test_stabilization_table_command(capsys):

@@ -101,23 +101,31 @@ class FaultTolerantRotation:
         waypoint = _advance_waypoint(snapshot.path, waypoint, pts[leader], step * (1 if leader == me else 2))
         if trigger is not None:
             spread = reset.reset_configuration(pts, lim.clear_m * 1.05)
-            table, row_of = assign_ranks(spread)
+            _, row_of = assign_ranks(spread)
             members = correct[np.argsort(row_of[correct], kind="stable")]
             leader = int(members[0])
+            lead_idx = int(np.flatnonzero(members == leader)[0])
+            grace = reset.grace_activations(spread[members], lead_idx, params.d_m, step, k) \
+                if params.grace_after_reset else 0
+            values.update(rank=int(row_of[me]) + 1, trigger=trigger, grace=grace)
+            table = np.empty_like(pts)
+            table[row_of] = spread if params.reset_reading == "spread" else pts
+        if trigger is not None and params.reset_reading == "spread":
+            # Our first reading: the activation's Move is Reset()'s move to the spread configuration.
             dest = spread[me]
             if float(np.hypot(*(dest - own))) < lim.min_move_m:
                 dest = own + np.array([step, 0.0])
             table[row_of[me]] = dest
-            lead_idx = int(np.flatnonzero(members == leader)[0])
-            grace = reset.grace_activations(spread[members], lead_idx, params.d_m, step, k) if params.reset_grace else 0
             slow_down, target, phase = 1, dest, "reset"
-            values.update(rank=int(row_of[me]) + 1, trigger=trigger, grace=grace)
         elif act <= k:
             # Algorithm 10, line 5: the first k activations only move right, y kept.
             dest = own + np.array([_lateral_step(own, np.delete(pts, me, axis=0), step, k), 0.0])
             target, phase = dest, "assign"
         else:
-            grace = max(grace - 1, 0)
+            # The thesis's reading: Algorithm 12 is the rank step; after Reset and Assign_Rank the
+            # robot makes its leader or follower move in the same activation.
+            if trigger is None:
+                grace = max(grace - 1, 0)
             m_pts = pts[members]
             lead_idx = int(np.flatnonzero(members == leader)[0])
             targets = assign_targets(m_pts, lead_idx, params.d_m)

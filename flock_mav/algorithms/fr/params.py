@@ -27,6 +27,12 @@ ASSIGN_RULES: tuple[str, ...] = ("first", "thesis")
 """'thesis': Assign_Rank at each of the first k activations (Algorithm 10, line 2); 'first': only at
 the first, then tracking (docs/thesis-notes.md, Lemma 10)."""
 
+RESET_READINGS: tuple[str, ...] = ("thesis", "spread")
+"""How Algorithm 12 sits in Algorithm 7. 'thesis': it is the rank step (Figure 6.3); after Reset and
+Assign_Rank the robot makes its leader or follower move in the same activation, Reset() giving the
+configuration Assign_Rank ranks. 'spread': our first reading, the activation's Move is Reset()'s move
+to that configuration (with the grace period it needs; docs/thesis-notes.md, Algorithm 12)."""
+
 DETECTOR_RULES: tuple[str, ...] = ("thesis", "tight")
 """Algorithm 11 suspects a point seen unchanged more than k times ('thesis'); 'tight' suspects at k
 (Algorithm 1's c >= k), which SSYNC also allows."""
@@ -44,9 +50,10 @@ class FRParams:
     Definition 3" is taken as D <= formed_margin * xi (1.0: as printed; the default 0.5 keeps the
     leader slow until re-formation is well under way, docs/thesis-notes.md, Lemma 17).
     step_rule, assign_rule, detector: see the tuples above.
-    reset: Algorithm 12 (persistent rank with Reset, for memory corruption, ch. 6). reset_grace:
-    after a Reset, ignore "not an approximate formation" while the robots re-form (False: line 8
-    as printed, which resets again at once; docs/thesis-notes.md, Algorithm 12).
+    reset: Algorithm 12 (persistent rank with Reset, for memory corruption, ch. 6). reset_reading:
+    RESET_READINGS. reset_grace: after a Reset, ignore "not an approximate formation" while the
+    robots re-form (False: line 8 as printed; None, the default: on for 'spread', which without it
+    resets at every activation and never flocks, off for 'thesis'; docs/thesis-notes.md, Algorithm 12).
     """
 
     d_m: float = 1.0
@@ -60,7 +67,8 @@ class FRParams:
     assign_rule: str = "first"
     detector: str = "thesis"
     reset: bool = False
-    reset_grace: bool = True
+    reset_reading: str = "thesis"
+    reset_grace: bool | None = None
 
     def __post_init__(self) -> None:
         validate(self)
@@ -69,6 +77,11 @@ class FRParams:
     def suspect_after(self) -> int:
         """Algorithm 11's threshold on a point's stillness counter (suspect when counter >= this)."""
         return self.k + 1 if self.detector == "thesis" else self.k
+
+    @property
+    def grace_after_reset(self) -> bool:
+        """Whether a Reset starts Algorithm 12's grace period (reset_grace, or its reading's default)."""
+        return self.reset_reading == "spread" if self.reset_grace is None else self.reset_grace
 
 
 def validate(p: FRParams) -> None:
@@ -85,11 +98,12 @@ def validate(p: FRParams) -> None:
     if not _finite(p.formed_margin) or not 0 < p.formed_margin <= 1:
         raise ParameterError("formed_margin", "must satisfy 0 < formed_margin <= 1", p.formed_margin)
     for name, value, allowed in (("step_rule", p.step_rule, STEP_RULES), ("assign_rule", p.assign_rule, ASSIGN_RULES),
-                                 ("detector", p.detector, DETECTOR_RULES)):
+                                 ("detector", p.detector, DETECTOR_RULES),
+                                 ("reset_reading", p.reset_reading, RESET_READINGS)):
         if value not in allowed:
             raise ParameterError(name, f"must be one of {', '.join(allowed)}", value)
     for name, flag in (("reset", p.reset), ("reset_grace", p.reset_grace)):
-        if not isinstance(flag, bool):
+        if not isinstance(flag, bool) and not (name == "reset_grace" and flag is None):
             raise ParameterError(name, "must be true or false", flag)
 
 
