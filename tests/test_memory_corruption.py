@@ -49,7 +49,8 @@ def _distinct(mem):
     corruption that reaches a field shows as a change."""
     def fix(value, seen=[10]):  # noqa: B006 - a running counter across the walk
         if dataclasses.is_dataclass(value):
-            return dataclasses.replace(value, **{f.name: fix(getattr(value, f.name)) for f in dataclasses.fields(value)})
+            fields = dataclasses.fields(value)
+            return dataclasses.replace(value, **{f.name: fix(getattr(value, f.name)) for f in fields})
         if isinstance(value, int) and not isinstance(value, bool):
             seen[0] += 3
             return seen[0]
