@@ -15,7 +15,7 @@ from flock_mav.algorithms.ft.formation import (
     min_vertex_y_gap,
     rank_offsets,
 )
-from flock_mav.algorithms.ft.ranking import lateral_move_right, rank_order
+from flock_mav.algorithms.ft.ranking import ambiguous_ties, lateral_move_right, rank_order
 from flock_mav.geometry import EPS_M
 from flock_mav.metrics.ft_claims import _segment_distances
 
@@ -100,17 +100,34 @@ def test_rank_is_decreasing_y_then_left_to_right():
     assert rank_order(pts).tolist() == [0, 1, 2, 4, 3]
 
 
-@given(st.lists(st.tuples(st.integers(-5, 5), st.integers(-3, 3)), min_size=1, max_size=15, unique=True),
+_NEAR_EPS = (0.0, 0.5, 0.99, 1.01, 2.0)  # y offsets in units of EPS_M: on both sides of the tie boundary
+
+
+@given(st.lists(st.tuples(st.integers(-5, 5), st.integers(-3, 3), st.sampled_from(_NEAR_EPS)), min_size=1,
+                max_size=15, unique_by=lambda p: p[:2]),
        st.tuples(coord, coord), st.tuples(coord, coord))
 def test_every_frame_computes_the_same_ranking(pts, off_a, off_b):
-    """Frames differ by translation only; robots sharing a y line (ties) are the hard part."""
-    pts = np.array(pts, float) * 0.37
-    ra = rank_order(pts - np.array(off_a))
-    rb = rank_order(pts - np.array(off_b))
-    assert ra.tolist() == rb.tolist()
+    """Frames differ by translation only; robots sharing a y line (ties) are the hard part, and
+    the hardest are y differences just either side of EPS_M (frames up to 100 m apart)."""
+    raw = np.array(pts, float)
+    pts = np.c_[raw[:, 0] * 0.37, raw[:, 1] * 0.37 + raw[:, 2] * EPS_M]
+    off_a, off_b = np.array(off_a) * 2, np.array(off_b) * 2
+    assert not ambiguous_ties(pts, 300.0)  # the starts the engine accepts
+    ra = rank_order(pts - off_a)
+    rb = rank_order(pts - off_b)
+    assert ra.tolist() == rb.tolist() == rank_order(pts).tolist()
     ranked = pts[ra]
     for p, q in zip(ranked[:-1], ranked[1:], strict=True):
-        assert p[1] > q[1] + EPS_M or (abs(p[1] - q[1]) <= EPS_M and p[0] < q[0])
+        assert p[1] > q[1] + EPS_M or (abs(p[1] - q[1]) <= EPS_M * 1.001 and p[0] < q[0])
+
+
+def test_a_y_difference_of_exactly_eps_is_the_frames_tie_and_is_flagged():
+    """dy = EPS_M: one frame's rounding puts the pair on one line, another's on two."""
+    pts = np.array([[0.0, 0.0], [0.7, EPS_M]])
+    orders = {tuple(rank_order(pts - np.array([0.0, o])).tolist()) for o in np.linspace(-100, 100, 41)}
+    assert len(orders) == 2  # both orders happen
+    assert ambiguous_ties(pts, 200.0) == [(0, 1)]
+    assert not ambiguous_ties(pts + np.array([[0.0, 0.0], [0.0, 0.01 * EPS_M]]), 200.0)
 
 
 def test_lateral_move_right():

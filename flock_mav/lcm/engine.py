@@ -20,6 +20,7 @@ import numpy as np
 
 from flock_mav import algorithms
 from flock_mav.algorithms.base import Report, Snapshot
+from flock_mav.algorithms.ft.ranking import ambiguous_ties, tie_band_m
 from flock_mav.errors import ParameterError
 from flock_mav.geometry import EPS_M
 from flock_mav.lcm.config import EngineConfig
@@ -213,6 +214,14 @@ class _Run:
         n = cfg.n
         start = np.asarray(cfg.start, dtype=np.float64) if cfg.start is not None else make_layout(
             cfg.layout, n, cfg.spacing_m, rng_layout)
+        scale = float(np.abs(start).max(initial=0.0)) + 2 * cfg.frame_offset_m
+        ties = ambiguous_ties(start, scale)
+        if ties:
+            a, b = ties[0]
+            raise ParameterError("start", f"robots {a} and {b} have y differing by EPS_M = {EPS_M} m within the "
+                                 f"frame rounding ({tie_band_m(scale):.2g} m): whether they share a line would "
+                                 "depend on the frame (docs/thesis-notes.md, ties at the EPS_M boundary)",
+                                 start[[a, b]].tolist())
         self.world = _World(start)
         self.offsets = rng_frames.uniform(-cfg.frame_offset_m, cfg.frame_offset_m, size=(n, 2))
         self.scheduler: Scheduler
@@ -353,7 +362,10 @@ class _Run:
         self.snap[r] = None
         result = self.alg.step(snapshot, self.memory[r], self.params)
         self.memory[r] = result.memory
-        dest = np.asarray(result.destination, dtype=np.float64) + self.offsets[r]
+        # back to the world as a displacement from where the robot is (it has not moved since its
+        # Look): a coordinate the robot keeps (Algorithm 3's y) stays exactly what it was, instead of
+        # picking up the rounding of (y - offset) + offset (docs/thesis-notes.md, ties at EPS_M)
+        dest = self.world.pos[r] + (np.asarray(result.destination, dtype=np.float64) - snapshot.own)
         if dest.shape != (2,) or not (math.isfinite(dest[0]) and math.isfinite(dest[1])):
             raise ParameterError("destination", f"{self.alg.name} returned a non-finite destination", dest)
         w = self.world

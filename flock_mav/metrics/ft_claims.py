@@ -10,7 +10,10 @@ suspected, the rank sequence it computed). Positions are the true global ones th
 - Theorem 2: false suspicions (a robot suspected at a Look before it crashed).
 - Theorems 3-4: rank sequences after each robot's first k activations: the order of correct robots
   never differs from the initial order; when every crash so far has been detected by every correct
-  robot ("settled"), all sequences and leaders are identical.
+  robot ("settled"), all sequences and leaders are identical. The initial order is the robots' own:
+  Algorithm 2 applied to what each robot saw at its first Look, in its own frame (the trace
+  header's frame offsets); when they disagree, `initial_orders_agree` is False and each robot is
+  judged against its own.
 - Theorem 5: collisions and minimum separation (the engine's continuous-time figures), and how close
   a correct robot's path came to a crashed robot.
 - Lemma 9 / Theorem 6: time to form and to re-form after each crash (from when on every robot
@@ -46,6 +49,7 @@ class _Trace:
     model: str
     params: FTParams
     start: np.ndarray
+    offsets: np.ndarray | None = None  # each robot's frame offset (global = own + offset), if traced
     crash_index: dict[int, int] = field(default_factory=dict)  # robot -> event index of its crash
     crash_ordinal: dict[int, int] = field(default_factory=dict)  # robot -> Looks before its crash
     crash_position: dict[int, np.ndarray] = field(default_factory=dict)
@@ -73,6 +77,8 @@ def _index(events: Iterable[Mapping[str, Any]], config: Any) -> _Trace:
         raise ValueError("ft_claims needs the run's config or a trace with its header")
     start = np.asarray(header["start"], dtype=np.float64) if header else None
     tr = _Trace(n, k, model, params, start if start is not None else np.zeros((n, 2)))
+    if header is not None and header.get("frame_offsets") is not None:
+        tr.offsets = np.asarray(header["frame_offsets"], dtype=np.float64)
     n_looks = 0
     for i, e in enumerate(events):
         kind = e.get("event")
@@ -171,11 +177,36 @@ def false_suspicions(tr: _Trace) -> dict[str, Any]:
     return {"false_suspicions": count, "false_suspicion_first": first, "suspected_unmatched": unmatched}
 
 
+def initial_orders(tr: _Trace) -> dict[int, list[int]]:
+    """Each robot's initial rank order: Algorithm 2 on the positions of its first Look, in its own
+    frame (the global one when the trace has no frame offsets)."""
+    out: dict[int, list[int]] = {}
+    for _idx, r, _act, pos in tr.looks:
+        if r not in out:
+            own = pos - tr.offsets[r] if tr.offsets is not None else pos
+            out[r] = [int(i) for i in rank_order(own)]
+    return out
+
+
+def reference_order(tr: _Trace) -> tuple[list[int], bool]:
+    """The initial rank order the figures are judged against, and whether the robots' own initial
+    orders agree: the common one; failing agreement, the most frequent (the global frame's order
+    when no robot Looked)."""
+    firsts = initial_orders(tr)
+    glob = tuple(int(i) for i in rank_order(tr.start))
+    if not firsts:
+        return list(glob), True
+    seqs = [tuple(v) for v in firsts.values()]
+    best = max(set(seqs), key=lambda q: (seqs.count(q), q == glob))
+    return list(best), len(set(seqs)) == 1
+
+
 def rank_agreement(tr: _Trace, detected_at: Mapping[tuple[int, int], int]) -> dict[str, Any]:
-    """Theorems 3-4 over correct robots' compute events after their first k activations."""
-    initial = [int(i) for i in rank_order(tr.start)]
+    """Theorems 3-4 over correct robots' compute events after their first k activations, against
+    the robots' own initial order (`reference_order`); each robot's order against its own first."""
+    initial, agreed = reference_order(tr)
+    own_first = initial_orders(tr)
     correct = set(tr.correct)
-    order_correct = [r for r in initial if r in correct]
     settled_from: dict[int, int] = {}
     for c in tr.crash_index:
         times = [detected_at.get((c, o)) for o in tr.correct]
@@ -189,7 +220,8 @@ def rank_agreement(tr: _Trace, detected_at: Mapping[tuple[int, int], int]) -> di
         seq = rep["rank_sequence"]
         look = tr.look_index[(r, act)]
         present = [x for x in seq if x in correct]
-        if present != [x for x in order_correct if x in present]:
+        mine = own_first.get(r, initial)
+        if present != [x for x in mine if x in correct and x in present]:
             order_violations += 1
             if first is None:
                 first = {"robot": r, "activation": act, "rank_sequence": seq}
@@ -203,6 +235,7 @@ def rank_agreement(tr: _Trace, detected_at: Mapping[tuple[int, int], int]) -> di
         elif seq != [x for x in initial if x not in crashed]:
             disagree_unsettled += 1
     return {
+        "initial_orders_agree": agreed,
         "rank_checked": checked,
         "rank_order_violations": order_violations,
         "rank_order_violation_first": first,
@@ -223,7 +256,7 @@ def crash_clearance(tr: _Trace) -> dict[str, Any]:
 
 
 def formation_times(tr: _Trace) -> dict[str, Any]:
-    """Lemma 9 / Theorem 6 from the true positions at every Look (initial rank order).
+    """Lemma 9 / Theorem 6 from the true positions at every Look, in the robots' initial rank order.
 
     The formation is the one the surviving robots must build: the polygon of the robots that have
     not crashed, led by the highest-ranked of them. Crashes cut the run into windows; in each, the
@@ -231,7 +264,7 @@ def formation_times(tr: _Trace) -> dict[str, Any]:
     (the t_1 of Definition 16) until the window ends. Times are in activations (Looks of all robots)
     from the window's start: the run's start, or the crash.
     """
-    initial = [int(i) for i in rank_order(tr.start)]
+    initial, _agreed = reference_order(tr)
     eps, d = tr.params.eps_r_m, tr.params.d_m
     cuts = sorted((tr.crash_index[c], c) for c in tr.crash_index)
     windows: list[list[tuple[float, np.ndarray]]] = [[]]  # per window: (error, leader position)

@@ -2,7 +2,10 @@
 
 Rank order is decreasing y; robots on the same horizontal line (y equal within EPS_M) are ordered
 left to right, since r_i on Left(r_k) comes before r_k (Algorithm 2, lines 11-15). Frames differ
-by translation only, so every robot computes the same order from its own snapshot.
+by translation only, so every robot computes the same order from its own snapshot, except when two
+robots' y differ by EPS_M up to the rounding of a frame translation: there the tie is the frame's.
+That band is part of the model (`tie_band_m`); the engine keeps starts out of it
+(`ambiguous_ties`; docs/thesis-notes.md, Algorithm 2: ties at the EPS_M boundary).
 """
 
 from __future__ import annotations
@@ -26,6 +29,25 @@ def rank_order(points: np.ndarray, eps: float = EPS_M) -> np.ndarray:
     line = np.zeros(m, dtype=np.int64)
     line[1:] = np.cumsum(ys[:-1] - ys[1:] > eps)
     return by_y[np.lexsort((points[by_y, 0], line))]
+
+
+def tie_band_m(scale_m: float) -> float:
+    """Half-width of the band around EPS_M in which a y difference may compare differently in two
+    frames whose coordinates reach `scale_m` metres: 64 rounding units of that magnitude."""
+    return 64.0 * float(np.spacing(max(abs(float(scale_m)), 1.0)))
+
+
+def ambiguous_ties(points: np.ndarray, scale_m: float, eps: float = EPS_M) -> list[tuple[int, int]]:
+    """Pairs of `points` whose |dy| lies within `tie_band_m(scale_m)` of eps: same line in one
+    frame, different lines in another. O(m log m) plus the pairs found."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    band = tie_band_m(scale_m)
+    order = np.argsort(pts[:, 1], kind="stable")
+    ys = pts[order, 1]
+    lo = np.searchsorted(ys, ys + eps - band, side="left")
+    hi = np.searchsorted(ys, ys + eps + band, side="right")
+    return [(int(min(order[i], order[j])), int(max(order[i], order[j])))
+            for i in range(len(ys)) for j in range(lo[i], hi[i])]
 
 
 def same_y(a: np.ndarray, b: np.ndarray, eps: float = EPS_M) -> bool:
