@@ -19,6 +19,8 @@ from flock_mav.lcm.layouts import make_layout
 from flock_mav.metrics.ft_claims import claims
 
 SEEDS = range(int(os.environ.get("FT_SWEEP_SEEDS", "1")))
+STOP_PROBABILITY = 0.3
+"""Assumption 1's early stops in every model, not only ASYNC's default (issue 18, item 5)."""
 
 # (model, k, adversary, n, crashes)
 SCENARIOS = [
@@ -74,7 +76,8 @@ def crash_plan(n: int, crashes: int, activations: int, seed: int, layout: str = 
 def measured(model, k, adv, n, crashes, seed):
     activations = 150 * n
     cfg = EngineConfig(algorithm="ft", params=FTParams(k=k, model=model), n=n, model=model, k=k, seed=seed,
-                       activations=activations, adversary=adv, crashes=crash_plan(n, crashes, activations, seed))
+                       activations=activations, adversary=adv, crashes=crash_plan(n, crashes, activations, seed),
+                       stop_probability=STOP_PROBABILITY)
     res = run(cfg)
     return res.summary, claims(res.events, res.config)
 

@@ -33,6 +33,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--steps", type=int, default=2000, help="activations (Looks, all robots together)")
     p.add_argument("--adversary", default="random", help="random | slow:R | pair:A,B | burst | long-compute")
+    p.add_argument("--stop-probability", type=float, default=None, metavar="P",
+                   help="chance a Move stops early, after at least delta (Assumption 1); default 0.3 in "
+                        "async, 0 in ssync and fsync")
     p.add_argument("--layout", default="random", choices=LAYOUTS)
     p.add_argument("--spacing", type=float, default=1.0, help="start spacing in metres")
     p.add_argument("--crash", action="append", default=[], metavar="R[@t=T|@a=A]",
@@ -63,6 +66,8 @@ def config_from_args(args: argparse.Namespace) -> EngineConfig:
         if kv:
             merged = {**_fields(cfg.params), **kv}
             cfg = dataclasses.replace(cfg, params=params_from_mapping(alg.Params, merged, where="--param"))
+        if args.stop_probability is not None:
+            cfg = dataclasses.replace(cfg, stop_probability=_probability(args.stop_probability))
         return cfg
     params = params_from_mapping(alg.Params, kv, where="--param") if kv else alg.Params()
     # the robots are told the scheduler's k and model (Definition 8: k is known), unless --param says
@@ -74,7 +79,14 @@ def config_from_args(args: argparse.Namespace) -> EngineConfig:
         algorithm=args.algorithm, params=params, n=args.n, model=args.model, k=args.k, seed=args.seed,
         activations=args.steps, adversary=args.adversary, schedule=schedule, layout=args.layout,
         spacing_m=args.spacing, crashes=tuple(CrashFault.parse(c) for c in args.crash), trace=args.trace,
+        stop_probability=_probability(args.stop_probability),
     )
+
+
+def _probability(p: float | None) -> float | None:
+    if p is not None and not 0.0 <= p <= 1.0:
+        raise ParameterError("--stop-probability", "must be in [0, 1]", p)
+    return p
 
 
 def _fields(obj: Any) -> dict[str, Any]:
