@@ -82,23 +82,29 @@ def test_algorithm_1_threshold_k_suspects_a_correct_robot_in_async(k):
 
 
 def test_thesis_zone_lets_two_rank_neighbours_freeze():
-    """Lemma 9: with Algorithm 6's circle (radius from the smallest gap, in every direction) two
-    followers converging in y shrink each other's steps geometrically and never arrive."""
+    """Lemma 9: with Algorithm 6's circle (radius from the smallest gap, in every direction; the same
+    line only at y equal, as printed) two followers converging in y shrink each other's steps
+    geometrically and never arrive; once a step is below what Algorithm 1 can see, a correct robot
+    is suspected (FSYNC, k = 1)."""
     start = np.array([[0.0, 0.0], [-1.134, -3.0], [0.0, -3.05]])  # robots 1, 2: 5 cm apart in y
     out = {}
     for rule in ("thesis", "directional"):
         res = run(EngineConfig(algorithm="ft", params=FTParams(k=1, model="fsync", zone_rule=rule), n=3,
-                               model="fsync", k=1, start=start, activations=3 * 700))
+                               model="fsync", k=1, start=start, activations=3 * 450))
         c = claims(res.events, res.config)
         steps = [float(np.hypot(*(np.subtract(e["to"], e["from"]))))
                  for e in res.events if e["event"] == "move_start" and e["robot"] == 2]
-        out[rule] = (c, steps)
-    c, steps = out["thesis"]
+        gaps = [abs(e["positions"][1][1] - e["positions"][2][1])
+                for e in res.events if e["event"] == "look" and e["robot"] == 0]
+        out[rule] = (c, steps, gaps)
+    c, steps, gaps = out["thesis"]
     assert not c["formed_at_end"] and c["final_error_m"] > 10 * 0.2
-    assert steps[-1] < 0.02 * max(steps)  # steps shrink geometrically
-    assert sum(steps) < 2.05  # robot 2 has travelled less than the 2.05 m to its target
-    c, _ = out["directional"]
-    assert c["formed_at_end"] and c["time_to_form"] is not None
+    assert gaps[400] < 1e-7 and gaps[100] > 1e-3  # the y gap shrinks geometrically...
+    assert sum(steps) < 2.05  # ...and robot 2 travels less than the 2.05 m to its target
+    assert c["false_suspicions"] > 0 and c["false_suspicion_first"]["suspected"] == 1  # Theorem 2 falls too
+    assert c["false_suspicion_first"]["activation"] > 400
+    c, _, _ = out["directional"]
+    assert c["formed_at_end"] and c["time_to_form"] is not None and c["false_suspicions"] == 0
 
 
 def test_a_leader_as_fast_as_its_zone_loses_a_slow_follower():

@@ -68,11 +68,12 @@ def movement_zone(
     """Zone of a robot from its neighbours in the rank sequence (None: leader / last robot).
 
     Algorithm 5 (leader: no prev), Algorithm 6 (followers) and the last robot's zone described after
-    it. A neighbour whose y gap is so small that a gap-based bound would fall below MIN_MOVE_M is
-    treated as on the same line (half circle or segment), which keeps that gap from shrinking.
+    it. With rule "directional" a neighbour whose y gap is so small that a gap-based bound would
+    fall below MIN_MOVE_M is treated as on the same line (half circle or segment), which keeps that
+    gap from shrinking; with rule "thesis" the same line is the thesis's: y equal within EPS_M.
     """
     denom = (k + 1) * (k + 2)
-    tight = max(EPS_M, MIN_MOVE_M * denom)
+    tight = EPS_M if rule == "thesis" else max(EPS_M, MIN_MOVE_M * denom)
     reach = eps_r_m
     normals: list[tuple[float, float]] = []
     bounds: list[float] = []
@@ -85,7 +86,7 @@ def movement_zone(
         vx, vy = float(q[0]) - ox, float(q[1]) - oy
         dist = math.hypot(vx, vy)
         dy = abs(vy)
-        same[name] = dy < tight
+        same[name] = dy <= tight if rule == "thesis" else dy < tight
         gap = dist if same[name] else dy
         reach = min(reach, gap)
         # Never towards the neighbour's y level by more than gap/(k+1)(k+2) (0 on the same line)...
