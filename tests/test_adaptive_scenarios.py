@@ -57,11 +57,12 @@ def test_sim2_obstacles_split_the_flock_as_section_7_4_reports(sim2_runs):
         assert summary["groups"] >= 2 and summary["largest_group_share"] < 0.8
 
 
-@pytest.mark.parametrize("model", ["async"])
-def test_obstacle_safety_does_not_need_synchrony(model):
-    # d_t <= d_min protects against static obstacles whatever the scheduler does.
-    summary, _ = run_scenario("ch7-sim2", "adaptive", 0, model=model, rounds=250)
-    assert summary["obstacle_collisions"] == 0 and summary["min_obstacle_clearance_m"] > 1.0
+@pytest.mark.parametrize(("model", "rounds"), [("ssync", 60), ("async", 250)])
+def test_obstacle_safety_does_not_need_synchrony(model, rounds):
+    # d_t <= d_min protects against static obstacles whatever the scheduler does (SSYNC: shorter,
+    # to keep the suite fast; the flock is inside the margin l = 1.6 m of a disc within it).
+    summary, _ = run_scenario("ch7-sim2", "adaptive", 0, model=model, rounds=rounds)
+    assert summary["obstacle_collisions"] == 0 and 1.0 < summary["min_obstacle_clearance_m"] < 1.6
 
 
 def test_cli_runs_a_scenario_and_draws_it(tmp_path, capsys):

@@ -438,12 +438,19 @@ class _Run:
             if c.initial:
                 self._crash(c.robot, 0.0)
         try:
-            while self.total_looks < cfg.activations:
+            # In FSYNC and SSYNC the budget ends at a round's end: the Looks of the round in which
+            # it runs out still happen (a round is atomic), so end-of-run figures see whole rounds.
+            rounds = cfg.model in ("fsync", "ssync")
+            last_look_t: float | None = None
+            while True:
                 ev = self.scheduler.next_event()
                 if ev is None:
                     break
+                if ev.kind == LOOK and self.total_looks >= cfg.activations and not (rounds and ev.t == last_look_t):
+                    break
                 self._advance(ev.t)
                 if ev.kind == LOOK:
+                    last_look_t = ev.t
                     due = self.crash_at_a.pop(self.total_looks + 1, None)
                     if due:
                         for r in due:
