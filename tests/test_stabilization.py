@@ -83,10 +83,11 @@ def test_6_4_2_fr_mc_cannot_self_stabilize_in_ssync_fast_resets_slow_keeps_other
     assert res.summary["k_respected"] and res.summary["adversary"] == "replay"
     st = stabilization(res.events, formation_check("fr-mc", cfg.params), hold=240)
     assert not st.stabilized and not st.legitimate_at_end
-    resets = {}
+    resets = {}  # each robot's first re-ranking after t_GST: Reset + Assign_Rank, or Assign_Rank (N_act <= k)
     gst = cfg.corruptions[0].gst_t
     for e in res.events:
-        if e["event"] == "compute" and "trigger" in e["report"]["values"] and e["t"] >= gst:
+        values = e["report"]["values"] if e["event"] == "compute" else {}
+        if ("trigger" in values or values.get("tracking") == "assign") and e["t"] >= gst:
             resets.setdefault(e["robot"], (e["t"], e["report"]["leader"]))
     assert resets[1][0] > max(t for r, (t, _) in resets.items() if r != 1)  # robot 1 resets last...
     assert resets[1][1] == 5 and {lead for r, (_, lead) in resets.items() if r != 1} == {0}  # ...ranking 5 first
@@ -140,11 +141,11 @@ def test_counterexample_files_replay_what_they_were_built_from():
 
 
 def test_algorithm_12_heals_a_table_that_plain_f_r_keeps_mixed():
-    """SSYNC, case 2, seed 21: some random rows of a corrupted table lie near real robots, so plain
-    F_R persists a mixed table; Algorithm 12 sees it does not match the snapshot and resets."""
-    plain = judge(corruption_config("fr", "ssync", 21, rounds=200))
-    with_reset = judge(corruption_config("fr-mc", "ssync", 21, rounds=200))
-    assert corruption_config("fr", "ssync", 21).corruptions[0].case == 2
+    """SSYNC, case 2, seed 1: plain F_R persists a corrupted table that still half matches the
+    robots, and robots keep different leaders; Algorithm 12 sees it does not match and resets."""
+    plain = judge(corruption_config("fr", "ssync", 1, rounds=200))
+    with_reset = judge(corruption_config("fr-mc", "ssync", 1, rounds=200))
+    assert corruption_config("fr", "ssync", 1).corruptions[0].case == 2
     assert not plain.stabilized and plain.failing["leader"] > 0
     assert with_reset.stabilized
 
