@@ -141,8 +141,8 @@ def test_counterexample_files_replay_what_they_were_built_from():
 
 
 def test_algorithm_12_heals_a_table_that_plain_f_r_keeps_mixed():
-    """SSYNC, case 2, seed 1: plain F_R persists a corrupted table that still half matches the
-    robots, and robots keep different leaders; Algorithm 12 sees it does not match and resets."""
+    """SSYNC, case 2, seed 1: after the corruption plain F_R keeps persisting its corrupted tables
+    and the robots keep different leaders; Algorithm 12 sees a table that does not match and resets."""
     plain = judge(corruption_config("fr", "ssync", 1, rounds=200))
     with_reset = judge(corruption_config("fr-mc", "ssync", 1, rounds=200))
     assert corruption_config("fr", "ssync", 1).corruptions[0].case == 2
