@@ -31,12 +31,18 @@ class AdaptiveParams:
     flocking_vector_m: F, the shared displacement per activation (chapter 7: (0.1, 0)).
     safety_margin_m: l, obstacles closer than l repel (Eq. 3). The thesis gives no value; 1.6 m is
         the contact-free bound max_pre_obstacle_step_m for the other defaults (thesis notes, 7.1).
+    alpha: scale V_obs by section 7.1's alpha (True) or add it as Algorithm 13 line 8 prints (False).
+    obstacle_rule: OBSTACLE_RULES. 'thesis': Algorithm 13. 'slide' (ours, beyond the thesis): when
+        the obstacle term cancels the wish to move or turns it into the obstacle, move along the
+        nearest obstacle's tangent instead, still at most d_min (docs/adaptive.md, the traps).
     """
 
     desired_distance_m: float = 1.5
     range_m: float = 2.0
     flocking_vector_m: tuple[float, float] = (0.1, 0.0)
     safety_margin_m: float = 1.6
+    alpha: bool = True
+    obstacle_rule: str = "thesis"
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.desired_distance_m) and self.desired_distance_m > 0):
@@ -48,6 +54,13 @@ class AdaptiveParams:
             raise ParameterError("flocking_vector_m", "must be two finite numbers (x east, y north)", f)
         if not (math.isfinite(self.safety_margin_m) and self.safety_margin_m >= 0):
             raise ParameterError("safety_margin_m", "must be a finite number >= 0", self.safety_margin_m)
+        if not isinstance(self.alpha, bool):
+            raise ParameterError("alpha", "must be true or false", self.alpha)
+        if self.obstacle_rule not in OBSTACLE_RULES:
+            raise ParameterError("obstacle_rule", f"must be one of {', '.join(OBSTACLE_RULES)}", self.obstacle_rule)
+
+
+OBSTACLE_RULES: tuple[str, ...] = ("thesis", "slide")
 
 
 def max_pre_obstacle_step_m(params: AdaptiveParams) -> float:
@@ -99,6 +112,31 @@ def alpha_coefficient(v_i: np.ndarray, v_obs: np.ndarray) -> float:
     return n_i / n_obs
 
 
+def slide_along(own: np.ndarray, seen: np.ndarray, v: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """The 'slide' rule: when w (V with the obstacle term) keeps less than half of V's progress,
+    move V's length along the nearest obstacle's tangent instead; the side
+    is V's own tangential side, or the left of the inward normal when V is head-on (every robot
+    turns the same way round, so neighbours do not split on a tie). The caller still caps the step
+    at d_min, which is all Lemma 23's no-contact argument uses."""
+    v_size = float(np.hypot(*v))
+    if v_size <= 0.0:
+        return w
+    near = seen[int(np.argmin(np.hypot(*(own - seen).T)))]
+    normal = own - near
+    n_size = float(np.hypot(*normal))
+    if n_size <= EPS_M:
+        return w
+    normal = normal / n_size  # away from the obstacle
+    progress = float(w @ v) / v_size
+    if progress >= 0.5 * v_size:
+        return w
+    tangent = np.array([-normal[1], normal[0]])
+    side = float(v @ tangent)
+    if abs(side) <= 1e-12 * v_size:
+        side = 1.0
+    return tangent * math.copysign(v_size, side)
+
+
 class AdaptiveFlocking:
     """Algorithm 13 as one oblivious Compute step."""
 
@@ -132,8 +170,10 @@ class AdaptiveFlocking:
             if len(seen):
                 d_min = float(np.hypot(*(own - seen).T).min())
                 v_obs = obstacle_vector(own, seen, l_m)
-                alpha = alpha_coefficient(v, v_obs)
+                alpha = alpha_coefficient(v, v_obs) if params.alpha else 1.0
                 w = v + alpha * v_obs
+                if params.obstacle_rule == "slide":
+                    w = slide_along(own, seen, v, w)
                 w_size = float(np.hypot(*w))
                 d_t = min(w_size, d_min)
                 v = w / w_size * d_t if w_size > 0.0 else np.zeros(2)
