@@ -155,3 +155,19 @@ def test_f_r_without_reset_keeps_the_case_1_split_too():
     assert cfg.algorithm == "fr" and "Algorithm 12" in note
     st = judge(cfg)
     assert not st.stabilized and st.failing["leader"] == st.checks
+
+
+def test_lemma_21_fails_for_case_4_once_corruption_reaches_n_act_and_the_table():
+    """FSYNC, case 4 on every robot: robots re-rank at different rounds while the polygon turns;
+    from t_GST on robot 0 names robot 5 as leader and the others robot 0, for the whole run."""
+    cfg, note = load_counterexample("fr-mc-fsync-case4")
+    assert cfg.model == "fsync" and cfg.corruptions[0].case == 4 and "Lemma 21" in note
+    res = run(cfg)
+    st = stabilization(res.events, formation_check("fr-mc", cfg.params), hold=240)
+    assert not st.stabilized and st.failing["leader"] == st.checks and st.failing["formation"] == 0
+    gst = cfg.corruptions[0].gst_t
+    leaders = {}
+    for e in res.events:
+        if e["event"] == "compute" and e["t"] >= gst:
+            leaders.setdefault(e["robot"], set()).add(e["report"]["leader"])
+    assert leaders[0] == {5} and all(leaders[r] == {0} for r in range(1, cfg.n))

@@ -132,6 +132,12 @@ def counterexample_configs() -> dict[str, tuple[EngineConfig, str]]:
     fr-mc-fsync-case1: Lemma 21 fails. Case 1 (values exchanged) permutes every robot's rank table,
     which still matches the snapshot one to one; robots disagree on the leader forever, while the
     formation they form is the same polygon (a wrong leader only follows the right polygon).
+    fr-mc-fsync-case4: Lemma 21 fails for case 4 once corruption reaches every field: during
+    [30, 60) robots lose N_act and rows of their tables at different Waits, so they re-rank at
+    different rounds (Assign_Rank in their first k activations again, or Reset on a table that no
+    longer matches) while the polygon turns; at t = 60 robot 0, with N_act back at most k and a
+    table missing rows, persists what is left and ranks robot 5 first; the others rank 0 first;
+    the polygon holds and no condition of line 8 fires again.
     """
     ssync = corruption_config("fr-mc", "ssync", 1, case=2, rounds=225)
     return {
@@ -144,6 +150,10 @@ def counterexample_configs() -> dict[str, tuple[EngineConfig, str]]:
         "fr-mc-fsync-case1": (corruption_config("fr-mc", "fsync", 0, case=1, rounds=110),
                               "Lemma 21 fails: case 1 permutes the rank tables, they still match the "
                               "snapshot, the robots keep different leaders while the polygon holds"),
+        "fr-mc-fsync-case4": (corruption_config("fr-mc", "fsync", 3, case=4, rounds=150),
+                              "Lemma 21 fails for case 4: robots whose N_act and rank table lost values "
+                              "re-rank at different rounds while the polygon turns; robot 0 ranks 5 first "
+                              "from t_GST on, the others 0"),
     }
 
 
