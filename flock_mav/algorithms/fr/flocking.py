@@ -22,6 +22,7 @@ from flock_mav.algorithms.fr.ranks import TRACK_LOST, assign_ranks, persist_rank
 from flock_mav.algorithms.fr.selection import select_correct
 from flock_mav.algorithms.fr.shared import EMPTY_RECORD, StillnessRecord
 from flock_mav.algorithms.fr.targets import assign_targets
+from flock_mav.geometry import EPS_M
 
 _NO_POINTS = np.zeros((0, 2))
 _NO_POINTS.setflags(write=False)
@@ -174,7 +175,7 @@ def _lateral_step(own: np.ndarray, others: np.ndarray, step: float, k: int) -> f
     """Algorithm 10 line 5's move right, shortened when a robot on the same line is near on the right."""
     if len(others):
         dx = others[:, 0] - own[0]
-        on_right = (np.abs(others[:, 1] - own[1]) <= 1e-9) & (dx > 0)
+        on_right = (np.abs(others[:, 1] - own[1]) <= EPS_M) & (dx > 0)
         if on_right.any():
             return min(step, float(dx[on_right].min()) / (k + 2))
     return step
