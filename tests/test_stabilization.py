@@ -83,10 +83,11 @@ def test_6_4_2_fr_mc_cannot_self_stabilize_in_ssync_fast_resets_slow_keeps_other
     assert res.summary["k_respected"] and res.summary["adversary"] == "replay"
     st = stabilization(res.events, formation_check("fr-mc", cfg.params), hold=240)
     assert not st.stabilized and not st.legitimate_at_end
-    resets = {}
+    resets = {}  # each robot's first re-ranking after t_GST: Reset + Assign_Rank, or Assign_Rank (N_act <= k)
     gst = cfg.corruptions[0].gst_t
     for e in res.events:
-        if e["event"] == "compute" and e["report"]["values"].get("phase") == "reset" and e["t"] >= gst:
+        values = e["report"]["values"] if e["event"] == "compute" else {}
+        if ("trigger" in values or values.get("tracking") == "assign") and e["t"] >= gst:
             resets.setdefault(e["robot"], (e["t"], e["report"]["leader"]))
     assert resets[1][0] > max(t for r, (t, _) in resets.items() if r != 1)  # robot 1 resets last...
     assert resets[1][1] == 5 and {lead for r, (_, lead) in resets.items() if r != 1} == {0}  # ...ranking 5 first
@@ -94,20 +95,32 @@ def test_6_4_2_fr_mc_cannot_self_stabilize_in_ssync_fast_resets_slow_keeps_other
     assert last[1] == 5 and {last[r] for r in range(cfg.n) if r != 1} == {0}  # and it never heals
 
 
-def test_algorithm_12_as_printed_resets_forever_and_never_forms():
-    """Line 8 resets whenever the robots are not an approximate formation; Reset leaves them so;
-    with no grace period they reset at every activation (FSYNC, random start)."""
-    phases = {}
-    for grace in (False, True):
-        res = run(EngineConfig(algorithm="fr-mc", params=FRParams(k=1, reset_grace=grace, motion="hold"), n=5,
-                               model="fsync", k=1, seed=3, layout="random", activations=5 * 150))
-        computes = [e["report"] for e in res.events if e["event"] == "compute"]
-        phases[grace] = [c["values"]["phase"] for c in computes[-25:]]
-        lead = computes[-1]["leader"]
-        order = [lead] + [r for r in range(5) if r != lead]
-        phases[grace].append(d_distance(res.positions[order], 0, 1.0))
-    assert set(phases[False][:-1]) == {"reset"} and phases[False][-1] > 1.0
-    assert "reset" not in phases[True][:-1] and phases[True][-1] <= 0.5
+def _fsync_random_start(reading, grace):
+    res = run(EngineConfig(algorithm="fr-mc", params=FRParams(k=1, reset_reading=reading, reset_grace=grace,
+                                                              motion="hold"),
+                           n=5, model="fsync", k=1, seed=3, layout="random", activations=5 * 150))
+    computes = [e["report"] for e in res.events if e["event"] == "compute"]
+    lead = computes[-1]["leader"]
+    order = [lead] + [r for r in range(5) if r != lead]
+    return [c["values"]["phase"] for c in computes[-25:]], d_distance(res.positions[order], 0, 1.0)
+
+
+def test_algorithm_12_thesis_reading_forms_without_a_grace_period():
+    """Algorithm 12 is the rank step: after Reset and Assign_Rank the robot makes its leader or
+    follower move in the same activation; the robots form (FSYNC, random start, line 8 as printed)."""
+    assert FRParams().reset_reading == "thesis" and not FRParams().grace_after_reset
+    phases, d = _fsync_random_start("thesis", None)
+    assert "reset" not in phases and set(phases) <= {"leader", "follower"} and d <= 0.01
+
+
+def test_algorithm_12_spread_reading_resets_forever_without_its_grace_period():
+    """Our first reading (the activation's Move is Reset's): line 8 fires at every activation on the
+    configuration Reset leaves, and the robots never form unless the grace period is on."""
+    assert FRParams(reset_reading="spread").grace_after_reset
+    phases, d = _fsync_random_start("spread", False)
+    assert set(phases) == {"reset"} and d > 1.0
+    phases, d = _fsync_random_start("spread", None)
+    assert "reset" not in phases and d <= 0.5
 
 
 def test_stabilization_table_command(capsys):
@@ -128,11 +141,11 @@ def test_counterexample_files_replay_what_they_were_built_from():
 
 
 def test_algorithm_12_heals_a_table_that_plain_f_r_keeps_mixed():
-    """SSYNC, case 2, seed 21: some random rows of a corrupted table lie near real robots, so plain
-    F_R persists a mixed table; Algorithm 12 sees it does not match the snapshot and resets."""
-    plain = judge(corruption_config("fr", "ssync", 21, rounds=200))
-    with_reset = judge(corruption_config("fr-mc", "ssync", 21, rounds=200))
-    assert corruption_config("fr", "ssync", 21).corruptions[0].case == 2
+    """SSYNC, case 2, seed 1: after the corruption plain F_R keeps persisting its corrupted tables
+    and the robots keep different leaders; Algorithm 12 sees a table that does not match and resets."""
+    plain = judge(corruption_config("fr", "ssync", 1, rounds=200))
+    with_reset = judge(corruption_config("fr-mc", "ssync", 1, rounds=200))
+    assert corruption_config("fr", "ssync", 1).corruptions[0].case == 2
     assert not plain.stabilized and plain.failing["leader"] > 0
     assert with_reset.stabilized
 
@@ -142,3 +155,19 @@ def test_f_r_without_reset_keeps_the_case_1_split_too():
     assert cfg.algorithm == "fr" and "Algorithm 12" in note
     st = judge(cfg)
     assert not st.stabilized and st.failing["leader"] == st.checks
+
+
+def test_lemma_21_fails_for_case_4_once_corruption_reaches_n_act_and_the_table():
+    """FSYNC, case 4 on every robot: robots re-rank at different rounds while the polygon turns;
+    from t_GST on robot 0 names robot 5 as leader and the others robot 0, for the whole run."""
+    cfg, note = load_counterexample("fr-mc-fsync-case4")
+    assert cfg.model == "fsync" and cfg.corruptions[0].case == 4 and "Lemma 21" in note
+    res = run(cfg)
+    st = stabilization(res.events, formation_check("fr-mc", cfg.params), hold=240)
+    assert not st.stabilized and st.failing["leader"] == st.checks and st.failing["formation"] == 0
+    gst = cfg.corruptions[0].gst_t
+    leaders = {}
+    for e in res.events:
+        if e["event"] == "compute" and e["t"] >= gst:
+            leaders.setdefault(e["robot"], set()).add(e["report"]["leader"])
+    assert leaders[0] == {5} and all(leaders[r] == {0} for r in range(1, cfg.n))
