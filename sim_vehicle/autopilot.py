@@ -20,7 +20,9 @@ from flock_mav.protocol.dialect import mavlink
 from flock_mav.protocol.geodesy import TangentPlane
 from flock_mav.protocol.identity import AUTOPILOT_COMPID
 from flock_mav.protocol.modes import CopterMode, mode_name
-from sim_vehicle import lifecycle, setpoints
+from sim_vehicle import fence, lifecycle, setpoints
+from sim_vehicle import mission_service as ms
+from sim_vehicle.auto_mission import AutoMission
 from sim_vehicle.control import (
     H_ACCEL,
     H_BRAKE,
@@ -36,10 +38,10 @@ from sim_vehicle.control import (
 )
 from sim_vehicle.lifecycle import Event
 from sim_vehicle.params import TABLE, ParamStore
+from sim_vehicle.state import AIRBORNE, GUIDED, FleetState, Phase
 from sim_vehicle.state import FALLING as P_FALLING
 from sim_vehicle.state import FLYING as P_FLYING
 from sim_vehicle.state import GROUND_ARMED as P_GROUND_ARMED
-from sim_vehicle.state import GUIDED, FleetState, Phase
 from sim_vehicle.state import LANDING as P_LANDING
 from sim_vehicle.state import TAKEOFF as P_TAKEOFF
 from sim_vehicle.telemetry import (
@@ -63,6 +65,8 @@ RTL_HOME_RADIUS_M = 1.0
 FTP_NAK = 129
 FTP_ERROR_FILE_NOT_FOUND = 10
 STATUSTEXT_REPEAT_US = 1_000_000
+AUTO = int(CopterMode.AUTO)
+_AIRBORNE = [int(p) for p in AIRBORNE]
 
 
 @dataclass(frozen=True)
@@ -129,7 +133,29 @@ class Autopilot:
         self.now_us = 0
         self._texts: dict[tuple[int, str], int] = {}
         self._limits_version = -1
+        self.auto = AutoMission(fleet.n)
+        builder.mission = self.auto
+        for i in range(fleet.n):
+            self.auto.missions[i].set_home(self._home_item(i))
+        self._mission_link = [0] * fleet.n
+        """The link each vehicle's latest mission upload came on (where its resends go)."""
+        self.outbox: list[tuple[int, int | None, Reply]] = []
+        """(vehicle, link or None for every link, reply) produced outside `handle` (by `update`)."""
         self.refresh_limits()
+
+    def _home_item(self, i: int) -> ms.MissionItem:
+        """Mission item 0: home, as ArduPilot reports it (absolute altitude)."""
+        b = self.builder
+        return ms.MissionItem(0, R.MAV_FRAME_GLOBAL, ms.NAV_WAYPOINT, x=int(b.home_pos_lat_e7[i]),
+                              y=int(b.home_pos_lon_e7[i]), z=float(b.home_alt_m[i]))
+
+    def drain(self) -> list[tuple[int, int | None, Reply]]:
+        """Take the replies `update` (and AUTO) produced: (vehicle, link or None = every link, reply)."""
+        for i, name, fields in self.auto.reports:
+            self.outbox.append((i, None, reply(name, everywhere=True, **fields)))
+        self.auto.reports.clear()
+        out, self.outbox = self.outbox, []
+        return out
 
     # ---- limits from parameters -------------------------------------------------------------
     def refresh_limits(self) -> None:
@@ -145,6 +171,7 @@ class Autopilot:
         f.lean_accel_m_s2[:] = [lean_limited_accel(math.radians(a / 100.0)) for a in p.column("ANGLE_MAX")]
         self._disarm_delay_us = (p.column("DISARM_DELAY") * 1e6).astype(np.int64)
         self._guided_timeout_us = (p.column("GUID_TIMEOUT") * 1e6).astype(np.int64)
+        f.fence_enabled[:] = p.column("FENCE_ENABLE") != 0
         self._limits_version = p.version
 
     # ---- life cycle (table driven) ---------------------------------------------------------
@@ -238,6 +265,10 @@ class Autopilot:
             return FAILED, f"Mode change to {mode.name} failed: not supported here"
         if f.mode[i] == mode:
             return ACCEPTED, ""
+        if spec.entry == lifecycle.AUTO:
+            why = self.auto.refusal(self, i)
+            if why:
+                return FAILED, why
         f.mode[i] = int(mode)
         f.rtl_stage[i] = 0
         phase = Phase(int(f.phase[i]))
@@ -247,17 +278,24 @@ class Autopilot:
             if spec.entry == lifecycle.LAND:
                 self.fire(i, Event.LAND)
             elif spec.entry == lifecycle.RTL:
-                self.fire(i, Event.HOLD)
-                self._hold_here(i, brake=False)
-                f.v_mode[i] = V_ALTITUDE
-                f.target_alt_m[i] = max(float(f.alt_m[i]), self.params.get(i, "RTL_ALT") / 100.0)
-                f.rtl_stage[i] = 1
+                self.start_rtl(i)
             else:
                 self.fire(i, Event.HOLD)
                 self._hold_here(i, brake=spec.entry == lifecycle.BRAKE)
                 f.v_mode[i] = V_ALTITUDE
                 f.target_alt_m[i] = float(f.alt_m[i])
+        if spec.entry == lifecycle.AUTO:
+            self.auto.start(self, i)
         return ACCEPTED, ""
+
+    def start_rtl(self, i: int) -> None:
+        """Begin RTL's climb to RTL_ALT (then the flight home and the landing, in `update`)."""
+        f = self.fleet
+        self.fire(i, Event.HOLD)
+        self._hold_here(i, brake=False)
+        f.v_mode[i] = V_ALTITUDE
+        f.target_alt_m[i] = max(float(f.alt_m[i]), self.params.get(i, "RTL_ALT") / 100.0)
+        f.rtl_stage[i] = 1
 
     # ---- per-frame housekeeping -------------------------------------------------------------
     def update(self, now_us: int) -> None:
@@ -299,6 +337,35 @@ class Autopilot:
                 h[braked] = H_POSITION
         if f.rtl_stage.any():
             self._rtl(now_us)
+        self._check_fence()
+        in_auto = (f.mode == AUTO) & ~f.crashed
+        if in_auto.any():
+            self.auto.update(self, now_us, in_auto)
+        for i, m in enumerate(self.auto.missions):
+            if m.uploading:
+                self._mission_out(i, self._mission_link[i], m.tick(now_us), self.outbox)
+
+    def _check_fence(self) -> None:
+        """Find new breaches of the fence and act on them (FENCE_ACTION)."""
+        f = self.fleet
+        if not f.fence_enabled.any() and not f.fence_breach.any():
+            return
+        p = self.params
+        flying = np.isin(f.phase, _AIRBORNE) & f.fence_enabled
+        bits = fence.breaches(f.pos_ne - f.home_pos_ne, f.alt_m, p.column("FENCE_RADIUS"),
+                              p.column("FENCE_ALT_MAX"), flying)
+        new = np.flatnonzero((bits & ~f.fence_breach) != 0)
+        f.fence_breach[:] = bits
+        for i in new.tolist():
+            for r in self.text(i, R.MAV_SEVERITY_CRITICAL, fence.describe(int(bits[i]))):
+                self.outbox.append((i, None, r))
+            action = int(p.get(i, "FENCE_ACTION"))
+            if f.mode[i] in (int(CopterMode.RTL), int(CopterMode.LAND)) or f.phase[i] == P_FALLING:
+                continue
+            if action == fence.ACTION_RTL_OR_LAND:
+                self.set_mode(i, int(CopterMode.RTL))
+            elif action == fence.ACTION_LAND:
+                self.set_mode(i, int(CopterMode.LAND))
 
     def _rtl(self, now_us: int) -> None:
         f = self.fleet
@@ -306,8 +373,8 @@ class Autopilot:
         for i in np.flatnonzero(climbing):
             f.rtl_stage[i] = 2
             f.h_mode[i] = H_POSITION
-            f.target_ne[i] = f.home_ne[i]
-        d = np.hypot(*(f.pos_ne - f.home_ne).T)
+            f.target_ne[i] = f.home_pos_ne[i]
+        d = np.hypot(*(f.pos_ne - f.home_pos_ne).T)
         speed = np.hypot(f.vel_ne[:, 0], f.vel_ne[:, 1])
         for i in np.flatnonzero((f.rtl_stage == 2) & (d < RTL_HOME_RADIUS_M) & (speed < 0.5)):
             f.rtl_stage[i] = 3
@@ -589,9 +656,9 @@ class Autopilot:
     def _inside_fence(self, i: int, local: tuple[float, float, float]) -> bool:
         if not self.params.get(i, "FENCE_ENABLE"):
             return True
-        return math.hypot(local[0], local[1]) <= self.params.get(i, "FENCE_RADIUS") and -local[2] <= self.params.get(
-            i, "FENCE_ALT_MAX"
-        )
+        centre = self.fleet.home_pos_ne[i] - self.fleet.home_ne[i]
+        return math.hypot(local[0] - centre[0], local[1] - centre[1]) <= self.params.get(
+            i, "FENCE_RADIUS") and -local[2] <= self.params.get(i, "FENCE_ALT_MAX")
 
     def _apply_target(self, i: int, pos: Any, vel: Any, acc: Any, yaw: float | None, mask: int) -> None:
         """Set vehicle i's GUIDED target (LOCAL_NED position / NED velocity / acceleration)."""
@@ -706,31 +773,117 @@ class Autopilot:
             )
         )
 
+    # missions (sim_vehicle/mission_service.py keeps the protocol; this addresses and wires it)
+    def _mission_out(self, i: int, link: int, outs: list[ms.Out], into: Any) -> None:
+        """Address the mission service's messages and queue them (`into`: a Handled or the outbox)."""
+        for o in outs:
+            r = reply(o.name, target_system=o.to[0], target_component=o.to[1], **o.fields)
+            if isinstance(into, Handled):
+                into.replies.append(r)
+            else:
+                into.append((i, link, r))
+
+    def _mission_msg(self, i: int, m: Any) -> bool:
+        return self._for_me(i, m.target_system, m.target_component)
+
     def _on_mission_request_list(self, i: int, m: Any, link: int, out: Handled) -> None:
-        if self._for_me(i, m.target_system, m.target_component):
-            src = _source(m)
-            out.replies.append(
-                reply(
-                    "MISSION_COUNT",
-                    count=0,
-                    target_system=src[0],
-                    target_component=src[1],
-                    mission_type=m.mission_type,
-                )
-            )
+        if self._mission_msg(i, m):
+            self._mission_out(i, link, self.auto.missions[i].on_request_list(m.mission_type, _source(m)), out)
 
     def _on_mission_count(self, i: int, m: Any, link: int, out: Handled) -> None:
-        if self._for_me(i, m.target_system, m.target_component):
-            src = _source(m)
-            out.replies.append(
-                reply(
-                    "MISSION_ACK",
-                    target_system=src[0],
-                    target_component=src[1],
-                    type=R.MAV_MISSION_UNSUPPORTED,
-                    mission_type=m.mission_type,
-                )
-            )
+        if not self._mission_msg(i, m):
+            return
+        mission = self.auto.missions[i]
+        before = mission.version
+        self._mission_link[i] = link
+        self._mission_out(i, link, mission.on_count(m.count, m.mission_type, _source(m), self.now_us), out)
+        self._mission_changed(i, before)
+
+    def _on_mission_item(self, i: int, m: Any, link: int, out: Handled) -> None:
+        if not self._mission_msg(i, m):
+            return
+        mission = self.auto.missions[i]
+        before = mission.version
+        outs = mission.on_item(ms.item_from_message(m), m.mission_type, _source(m), self.now_us)
+        self._mission_out(i, link, outs, out)
+        for o in outs:
+            if o.name == "MISSION_ACK" and o.fields["type"] == R.MAV_MISSION_UNSUPPORTED:
+                why = f"Mission: command {m.command} not supported"
+                out.replies.extend(self.text(i, R.MAV_SEVERITY_WARNING, why, key="mission"))
+        self._mission_changed(i, before)
+
+    def _mission_changed(self, i: int, before: int) -> None:
+        if self.auto.missions[i].version != before:
+            self.auto.reset(i)
+            if self.fleet.mode[i] == AUTO and self.fleet.phase[i] in (P_FLYING, P_TAKEOFF):
+                self._hold_here(i, brake=False)  # the new mission flies from its first item
+
+    def _on_mission_request(self, i: int, m: Any, link: int, out: Handled) -> None:
+        if self._mission_msg(i, m):
+            legacy = m.get_type() == "MISSION_REQUEST"
+            mission = self.auto.missions[i]
+            mission.set_home(self._home_item(i))
+            self._mission_out(i, link, mission.on_request(m.seq, m.mission_type, _source(m), legacy), out)
+
+    def _on_mission_clear_all(self, i: int, m: Any, link: int, out: Handled) -> None:
+        if not self._mission_msg(i, m):
+            return
+        before = self.auto.missions[i].version
+        self._mission_out(i, link, self.auto.missions[i].on_clear_all(m.mission_type, _source(m)), out)
+        self._mission_changed(i, before)
+
+    def _on_mission_set_current(self, i: int, m: Any, link: int, out: Handled) -> None:
+        if self._mission_msg(i, m):
+            self.auto.set_current(self, i, int(m.seq), self.fleet.mode[i] == AUTO)
+            out.replies.append(reply("MISSION_CURRENT", **self.auto.current_fields(i)))
+
+    def _on_mission_ack(self, i: int, m: Any, link: int, out: Handled) -> None:
+        """The end of a download: nothing to do (downloads keep no state)."""
+
+    def _cmd_set_mission_current(self, i: int, c: _Cmd, link: int, out: Handled) -> tuple[int, str]:
+        seq = c.p[0]
+        if not math.isfinite(seq) or not self.auto.set_current(self, i, int(seq), self.fleet.mode[i] == AUTO):
+            return DENIED, ""
+        return ACCEPTED, ""
+
+    def _cmd_mission_start(self, i: int, c: _Cmd, link: int, out: Handled) -> tuple[int, str]:
+        """MAV_CMD_MISSION_START: switch to AUTO (from item p1 when given, as ArduCopter)."""
+        first = c.p[0]
+        if math.isfinite(first) and first >= 1 and not self.auto.missions[i].valid_current(int(first)):
+            return DENIED, ""
+        result, why = self.set_mode(i, AUTO)
+        if result == ACCEPTED and math.isfinite(first) and first >= 1:
+            self.auto.set_current(self, i, int(first), True)
+        return result, why
+
+    # fence and home
+    def _cmd_fence_enable(self, i: int, c: _Cmd, link: int, out: Handled) -> tuple[int, str]:
+        """MAV_CMD_DO_FENCE_ENABLE: p1 0 off, 1 on (2, floor only, has no floor fence here)."""
+        if c.p[0] not in (0.0, 1.0):
+            return DENIED, "" if c.p[0] != 2.0 else "Fence: no floor fence here"
+        self.params.set(i, "FENCE_ENABLE", c.p[0])
+        self.refresh_limits()
+        return ACCEPTED, ""
+
+    def _cmd_set_home(self, i: int, c: _Cmd, link: int, out: Handled) -> tuple[int, str]:
+        """MAV_CMD_DO_SET_HOME: p1 1 here, else the location in p5-p7 (the ground is flat: altitude kept)."""
+        f = self.fleet
+        if c.p[0] == 1.0:
+            f.home_pos_ne[i] = f.pos_ne[i]
+        else:
+            lat, lon = c.p[4], c.p[5]
+            if c.is_int:
+                lat, lon = units.e7_to_deg(lat), units.e7_to_deg(lon)
+            if not (math.isfinite(lat) and math.isfinite(lon) and -90 <= lat <= 90 and -180 <= lon <= 180):
+                return DENIED, ""
+            if lat == 0 and lon == 0:
+                return DENIED, ""
+            n, e, _ = self.plane.to_local(lat, lon)
+            f.home_pos_ne[i] = (float(n), float(e))
+        self.builder.home_moved(i)
+        self.auto.missions[i].set_home(self._home_item(i))
+        out.replies.append(self.one("HOME_POSITION", i))
+        return ACCEPTED, ""
 
     def _on_timesync(self, i: int, m: Any, link: int, out: Handled) -> None:
         if m.tc1 == 0:
@@ -773,6 +926,10 @@ _COMMANDS: dict[int, Callable[[Autopilot, int, _Cmd, int, Handled], tuple[int, s
     R.MAV_CMD_GET_MESSAGE_INTERVAL: Autopilot._cmd_get_message_interval,
     R.MAV_CMD_GET_HOME_POSITION: Autopilot._cmd_get_home,
     R.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: Autopilot._cmd_capabilities,
+    R.MAV_CMD_DO_SET_MISSION_CURRENT: Autopilot._cmd_set_mission_current,
+    R.MAV_CMD_MISSION_START: Autopilot._cmd_mission_start,
+    R.MAV_CMD_DO_FENCE_ENABLE: Autopilot._cmd_fence_enable,
+    R.MAV_CMD_DO_SET_HOME: Autopilot._cmd_set_home,
 }
 
 _HANDLERS: dict[str, Callable[[Autopilot, int, Any, int, Handled], None]] = {
@@ -788,5 +945,12 @@ _HANDLERS: dict[str, Callable[[Autopilot, int, Any, int, Handled], None]] = {
     "FILE_TRANSFER_PROTOCOL": Autopilot._on_ftp,
     "MISSION_REQUEST_LIST": Autopilot._on_mission_request_list,
     "MISSION_COUNT": Autopilot._on_mission_count,
+    "MISSION_ITEM_INT": Autopilot._on_mission_item,
+    "MISSION_ITEM": Autopilot._on_mission_item,
+    "MISSION_REQUEST_INT": Autopilot._on_mission_request,
+    "MISSION_REQUEST": Autopilot._on_mission_request,
+    "MISSION_CLEAR_ALL": Autopilot._on_mission_clear_all,
+    "MISSION_SET_CURRENT": Autopilot._on_mission_set_current,
+    "MISSION_ACK": Autopilot._on_mission_ack,
     "TIMESYNC": Autopilot._on_timesync,
 }

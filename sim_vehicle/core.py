@@ -195,6 +195,9 @@ class SimCore:
     def step(self, wall_s: float, lockstep: bool = False) -> None:
         """Advance the world by one frame and send what is due."""
         self.autopilot.update(self.now_us)
+        for i, link, r in self.autopilot.drain():
+            for port in self.ports[i] if link is None else (self.ports[i][link],):
+                port.send(REPLY, r.spec, r.payload)
         for c in self.world.step(self.now_us):
             self._event(
                 mavlink.FLOCK_EVENT_COLLISION,

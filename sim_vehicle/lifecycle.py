@@ -29,6 +29,8 @@ BRAKE = "brake"
 """Stop as hard as the lean limit allows, then hold."""
 LAND = "land"
 RTL = "rtl"
+AUTO = "auto"
+"""Fly the stored mission (sim_vehicle/auto_mission.py)."""
 
 MODES: dict[CopterMode, ModeSpec] = {
     CopterMode.STABILIZE: ModeSpec(armable=True, guided=False, entry=HOLD),
@@ -39,8 +41,10 @@ MODES: dict[CopterMode, ModeSpec] = {
     CopterMode.BRAKE: ModeSpec(armable=False, guided=False, entry=BRAKE),
     CopterMode.LAND: ModeSpec(armable=False, guided=False, entry=LAND),
     CopterMode.RTL: ModeSpec(armable=False, guided=False, entry=RTL),
+    CopterMode.AUTO: ModeSpec(armable=False, guided=False, entry=AUTO),
 }
-"""Supported modes. AUTO and others are refused (there is no mission and no pilot)."""
+"""Supported modes; others are refused (there is no pilot). Arming in AUTO is refused, as ArduCopter's
+default AUTO_OPTIONS: arm in GUIDED, then switch to AUTO (its first item must be a NAV_TAKEOFF)."""
 
 
 class Event(Enum):

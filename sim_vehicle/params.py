@@ -44,13 +44,17 @@ TABLE: tuple[ParamSpec, ...] = (
     ParamSpec("GUID_TIMEOUT", 3, REAL32, 0.1, 5, "GUIDED velocity/acceleration targets expire (s)"),
     ParamSpec("DISARM_DELAY", 10, INT8, 0, 127, "auto-disarm after this long landed and armed (s; 0 off)"),
     ParamSpec("RTL_ALT", 1500, INT32, 200, 300000, "RTL return altitude above home (cm)"),
-    ParamSpec("FENCE_ENABLE", 1, INT8, 0, 1, "reject GUIDED targets outside the fence"),
+    ParamSpec("FENCE_ENABLE", 1, INT8, 0, 1, "fence on: GUIDED targets outside it are rejected, a breach acts "
+              "(MAV_CMD_DO_FENCE_ENABLE sets it)"),
     ParamSpec("FENCE_RADIUS", 1000, REAL32, 30, 10000, "fence radius about home (m)"),
     ParamSpec("FENCE_ALT_MAX", 120, REAL32, 10, 1000, "fence ceiling above home (m)"),
     ParamSpec("SYSID_ENFORCE", 0, INT8, 0, 1, "take frames only from SYSID_MYGCS and own system id (set by "
               "--sysid-enforce; read-only here)", read_only=True),
     ParamSpec("SYSID_MYGCS", 255, INT16, 1, 255, "the ground station's system id (set by --sysid-mygcs; "
               "read-only here)", read_only=True),
+    ParamSpec("WPNAV_RADIUS", 200, REAL32, 5, 1000, "AUTO: a waypoint is reached within this distance (cm)"),
+    ParamSpec("FENCE_ACTION", 1, INT8, 0, 2, "on a breach: 0 report only, 1 RTL (LAND if RTL is not possible), "
+              "2 LAND"),
 )
 INDEX = {p.name: k for k, p in enumerate(TABLE)}
 

@@ -62,6 +62,11 @@ class FleetState:
     last_setpoint_us: np.ndarray = field(init=False)
     landed_since_us: np.ndarray = field(init=False)
     rtl_stage: np.ndarray = field(init=False)
+    home_pos_ne: np.ndarray = field(init=False)
+    """Home as HOME_POSITION, RTL and the fence see it (DO_SET_HOME moves it; LOCAL_NED stays at home_ne)."""
+    fence_enabled: np.ndarray = field(init=False)
+    fence_breach: np.ndarray = field(init=False)
+    """Breach bits of sim_vehicle/fence.py (0: inside, or fence off)."""
     speed_max_m_s: np.ndarray = field(init=False)
     accel_max_m_s2: np.ndarray = field(init=False)
     lean_accel_m_s2: np.ndarray = field(init=False)
@@ -94,6 +99,9 @@ class FleetState:
         self.last_setpoint_us = np.zeros(n, dtype=np.int64)
         self.landed_since_us = np.zeros(n, dtype=np.int64)
         self.rtl_stage = np.zeros(n, dtype=np.int64)
+        self.home_pos_ne = self.home_ne.copy()
+        self.fence_enabled = np.ones(n, dtype=bool)
+        self.fence_breach = np.zeros(n, dtype=np.int64)
         # controller limits, from the parameters (Autopilot.refresh_limits)
         self.speed_max_m_s = np.full(n, 5.0)
         self.accel_max_m_s2 = np.full(n, 2.5)

@@ -54,6 +54,7 @@ STREAMS: tuple[Stream, ...] = (
     Stream("SYSTEM_TIME", 1.0, mavlink.MAV_DATA_STREAM_EXTRA3),
     Stream("HOME_POSITION", 0.2),
     Stream("GPS_GLOBAL_ORIGIN", 0.2),
+    Stream("MISSION_CURRENT", 1.0, mavlink.MAV_DATA_STREAM_EXTENDED_STATUS),
 )
 STREAM_INDEX = {s.name: k for k, s in enumerate(STREAMS)}
 STREAM_OF_ID = {codec.spec(s.name).msg_id: k for k, s in enumerate(STREAMS)}
@@ -77,7 +78,8 @@ SENSORS = (
     | mavlink.MAV_SYS_STATUS_SENSOR_BATTERY
     | mavlink.MAV_SYS_STATUS_PREARM_CHECK
 )
-"""SYS_STATUS sensor bits, all present, enabled and healthy (geofence included, or MAVProxy warns)."""
+"""SYS_STATUS sensor bits, all present and healthy (geofence included, or MAVProxy warns); the geofence
+bit is enabled only with FENCE_ENABLE and unhealthy only in a breach."""
 
 CAPABILITIES = (
     mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
@@ -85,6 +87,7 @@ CAPABILITIES = (
     | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
     | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
     | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
+    | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
 )
 FLIGHT_SW_VERSION = (4 << 24) | (5 << 16) | (0 << 8) | 255
 """Reported as ArduCopter 4.5.0 (official)."""
@@ -169,6 +172,16 @@ class TelemetryBuilder:
         self.home_lon_e7 = units.deg_to_e7(np.asarray(hlon))
         self.home_alt_mm = units.m_to_mm(np.asarray(halt))
         self.home_alt_m = np.asarray(halt, dtype=np.float64)
+        self.home_pos_lat_e7 = self.home_lat_e7.copy()
+        self.home_pos_lon_e7 = self.home_lon_e7.copy()
+        self.mission: object | None = None
+        """The autopilot's AutoMission (for MISSION_CURRENT), attached by the autopilot."""
+
+    def home_moved(self, i: int) -> None:
+        """Re-read vehicle i's home position (HOME_POSITION) after DO_SET_HOME moved it."""
+        lat, lon, _ = self.plane.to_global(self.fleet.home_pos_ne[i, 0], self.fleet.home_pos_ne[i, 1], 0.0)
+        self.home_pos_lat_e7[i] = units.deg_to_e7(float(lat))
+        self.home_pos_lon_e7[i] = units.deg_to_e7(float(lon))
 
     def build(self, name: str, idx: np.ndarray, now_us: int) -> np.ndarray:
         """Records of message `name` for vehicles `idx` at sim time now_us."""
@@ -198,9 +211,11 @@ class TelemetryBuilder:
         r["mavlink_version"] = 3
 
     def _sys_status(self, r: np.ndarray, idx: np.ndarray, now_us: int) -> None:
+        f = self.fleet
+        fence = mavlink.MAV_SYS_STATUS_GEOFENCE
         r["onboard_control_sensors_present"] = SENSORS
-        r["onboard_control_sensors_enabled"] = SENSORS
-        r["onboard_control_sensors_health"] = SENSORS
+        r["onboard_control_sensors_enabled"] = np.where(f.fence_enabled[idx], SENSORS, SENSORS & ~fence)
+        r["onboard_control_sensors_health"] = np.where(f.fence_breach[idx] != 0, SENSORS & ~fence, SENSORS)
         r["load"] = 150
         r["voltage_battery"] = 12600
         r["current_battery"] = -1
@@ -295,8 +310,11 @@ class TelemetryBuilder:
         r["time_boot_ms"] = now_us // 1000
 
     def _home_position(self, r: np.ndarray, idx: np.ndarray, now_us: int) -> None:
-        r["latitude"] = self.home_lat_e7[idx]
-        r["longitude"] = self.home_lon_e7[idx]
+        r["latitude"] = self.home_pos_lat_e7[idx]
+        r["longitude"] = self.home_pos_lon_e7[idx]
+        offset = self.fleet.home_pos_ne[idx] - self.fleet.home_ne[idx]
+        r["x"] = offset[:, 0]
+        r["y"] = offset[:, 1]
         r["altitude"] = self.home_alt_mm[idx]
         r["q"] = (1.0, 0.0, 0.0, 0.0)
         r["time_usec"] = now_us
@@ -306,6 +324,13 @@ class TelemetryBuilder:
         r["longitude"] = self.home_lon_e7[idx]
         r["altitude"] = self.home_alt_mm[idx]
         r["time_usec"] = now_us
+
+    def _mission_current(self, r: np.ndarray, idx: np.ndarray, now_us: int) -> None:
+        if self.mission is None:
+            return
+        for k, i in enumerate(idx.tolist()):
+            for key, value in self.mission.current_fields(i).items():  # type: ignore[attr-defined]
+                r[key][k] = value
 
     def _autopilot_version(self, r: np.ndarray, idx: np.ndarray, now_us: int) -> None:
         r["capabilities"] = CAPABILITIES

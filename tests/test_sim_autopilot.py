@@ -79,7 +79,7 @@ def test_transition_table_has_no_dead_ends():
     assert lifecycle.next_phase(Phase.CRASHED, Event.ARM) is None
 
 
-@pytest.mark.parametrize("mode", sorted(lifecycle.MODES))
+@pytest.mark.parametrize("mode", sorted(set(lifecycle.MODES) - {CopterMode.AUTO}))  # AUTO: test_sim_mission.py
 def test_arming_is_allowed_exactly_in_armable_modes(h, mode):
     assert h.command(V, M.MAV_CMD_DO_SET_MODE, 1, mode) == ACCEPTED
     result = h.command(V, M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
@@ -90,7 +90,7 @@ def test_arming_is_allowed_exactly_in_armable_modes(h, mode):
         assert any("not armable" in t for t in texts(h))
 
 
-@pytest.mark.parametrize("mode", [CopterMode.AUTO, CopterMode.CIRCLE, 99])
+@pytest.mark.parametrize("mode", [CopterMode.ACRO, CopterMode.CIRCLE, 99])
 def test_unsupported_modes_are_refused(h, mode):
     assert h.command(V, M.MAV_CMD_DO_SET_MODE, 1, mode) == FAILED
     assert h.core.fleet.mode[V] == CopterMode.STABILIZE
@@ -454,12 +454,12 @@ def test_default_telemetry_rates(h):
     assert st.time_unix_usec - 1_700_000_000_000_000 == st.time_boot_ms * 1000
 
 
-def test_mission_list_is_empty_and_uploads_are_refused(h):
+def test_fence_list_is_empty_and_mission_uploads_start(h):
     h.send(V, h.gcs.mission_request_list_encode(int(h.core.sysids[V]), 1, M.MAV_MISSION_TYPE_FENCE))
     mc = h.ports[V][0].of_type("MISSION_COUNT")[-1]
     assert mc.count == 0 and mc.mission_type == M.MAV_MISSION_TYPE_FENCE
     h.send(V, h.gcs.mission_count_encode(int(h.core.sysids[V]), 1, 3, 0))
-    assert h.ports[V][0].of_type("MISSION_ACK")[-1].type == M.MAV_MISSION_UNSUPPORTED
+    assert h.ports[V][0].of_type("MISSION_REQUEST_INT")[-1].seq == 0  # the rest: test_sim_mission.py
 
 
 @pytest.mark.parametrize(
