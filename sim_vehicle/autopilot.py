@@ -37,7 +37,7 @@ from sim_vehicle.control import (
     stopping_point,
 )
 from sim_vehicle.lifecycle import Event
-from sim_vehicle.params import TABLE, ParamStore
+from sim_vehicle.params import INDEX, TABLE, ParamStore
 from sim_vehicle.state import AIRBORNE, GUIDED, FleetState, Phase
 from sim_vehicle.state import FALLING as P_FALLING
 from sim_vehicle.state import FLYING as P_FLYING
@@ -477,7 +477,8 @@ class Autopilot:
             return FAILED, "Takeoff: not armed"
         if f.phase[i] != P_GROUND_ARMED:
             return FAILED, "Takeoff: already flying"
-        ceiling = self.params.get(i, "FENCE_ALT_MAX")
+        fenced = self.params.get(i, "FENCE_ENABLE")
+        ceiling = self.params.get(i, "FENCE_ALT_MAX") if fenced else TABLE[INDEX["FENCE_ALT_MAX"]].high
         if not (math.isfinite(alt) and 0.5 <= alt <= ceiling):
             return FAILED, f"Takeoff: altitude must be within [0.5, {ceiling:.0f}] m"
         f.takeoff_alt_m[i] = alt

@@ -10,6 +10,7 @@ import pytest
 from flock_mav.protocol import units
 from flock_mav.protocol.dialect import mavlink as M
 from flock_mav.protocol.modes import CopterMode
+from sim_vehicle import mission_service
 from sim_vehicle.config import SimConfig
 from sim_vehicle.state import Phase
 from sim_vehicle.testing import CoreHarness
@@ -19,9 +20,25 @@ ACCEPTED, FAILED, DENIED = M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_FAILED, M.MAV_RES
 REL = M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
 
 
+FAST = {"WPNAV_SPEED": 1200, "WPNAV_ACCEL": 500, "WPNAV_SPEED_UP": 600, "WPNAV_SPEED_DN": 500, "LAND_SPEED": 200,
+        "RTL_ALT": 800}
+"""Brisk limits, to keep the flights (and the tests) short."""
+
+
 @pytest.fixture
 def h() -> CoreHarness:
-    return CoreHarness(SimConfig(count=3))
+    harness = CoreHarness(SimConfig(count=3))
+    for name, value in FAST.items():
+        harness.core.params.set(V, name, value)
+    return harness
+
+
+def run_until(h: CoreHarness, done, max_s: float) -> None:
+    """Run the core in half-second steps until done() (at most max_s)."""
+    for _ in range(int(max_s * 2)):
+        if done():
+            return
+        h.run(0.5)
 
 
 def ground(h: CoreHarness) -> list:
@@ -61,11 +78,11 @@ def upload(h: CoreHarness, items: list) -> int:
 
 
 def square(h: CoreHarness) -> list:
-    """Home, takeoff to 10 m, speed 8 m/s, three waypoints, land."""
+    """Home, takeoff to 10 m, speed 9 m/s, three waypoints, land."""
     return [
         item(h, 0, M.MAV_CMD_NAV_WAYPOINT, frame=M.MAV_FRAME_GLOBAL),
         item(h, 1, M.MAV_CMD_NAV_TAKEOFF, z=10),
-        item(h, 2, M.MAV_CMD_DO_CHANGE_SPEED, p2=8.0, frame=M.MAV_FRAME_MISSION),
+        item(h, 2, M.MAV_CMD_DO_CHANGE_SPEED, p2=9.0, frame=M.MAV_FRAME_MISSION),
         item(h, 3, M.MAV_CMD_NAV_WAYPOINT, *at(h, 20, 0), z=10),
         item(h, 4, M.MAV_CMD_NAV_WAYPOINT, *at(h, 20, 20), z=15, p1=1.0),
         item(h, 5, M.MAV_CMD_NAV_WAYPOINT, *at(h, 0, 20), z=10),
@@ -121,12 +138,15 @@ def test_clear_all_and_zero_count_empty_the_mission(h):
     assert h.core.autopilot.auto.missions[V].count == 1  # home only
 
 
-def test_lost_item_request_is_resent_then_the_upload_is_cancelled(h):
+def test_lost_item_request_is_resent_then_the_upload_is_cancelled(h, monkeypatch):
+    monkeypatch.setattr(mission_service, "UPLOAD_TIMEOUT_US", 3_000_000)
     h.send(V, h.gcs.mission_count_encode(int(h.core.sysids[V]), 1, 3, M.MAV_MISSION_TYPE_MISSION))
     h.ports[V][0].clear()
     h.run(1.2)
     assert [m.seq for m in h.ports[V][0].of_type("MISSION_REQUEST_INT")] == [0]
-    h.run(30.0)
+    h.run(1.0)
+    assert [m.seq for m in h.ports[V][0].of_type("MISSION_REQUEST_INT")] == [0, 0]
+    h.run(1.5)
     assert last(h, "MISSION_ACK").type == M.MAV_MISSION_OPERATION_CANCELLED
 
 
@@ -164,7 +184,7 @@ def test_auto_flies_takeoff_three_waypoints_and_land(h):
     for north, east, alt in ((20, 0, 10), (20, 20, 15), (0, 20, 10)):
         assert np.min(np.hypot(pts[:, 0] - north, pts[:, 1] - east) + abs(pts[:, 2] - alt)) < 2.5
     assert math.hypot(*f.local_ne(V) - (0, 20)) < 2.5  # landed at the last waypoint
-    assert f.speed_max_m_s[V] == 8.0
+    assert f.speed_max_m_s[V] == 9.0
     assert h.core.fleet.mode[V] == CopterMode.AUTO
 
 
@@ -174,12 +194,12 @@ def test_rtl_item_returns_home_and_set_current_jumps(h):
     assert h.command(V, M.MAV_CMD_DO_SET_MODE, 1, CopterMode.GUIDED) == ACCEPTED
     assert h.command(V, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == ACCEPTED
     assert h.command(V, M.MAV_CMD_MISSION_START, 0, 0) == ACCEPTED
-    h.run(6.0)
+    run_until(h, lambda: h.core.fleet.phase[V] == Phase.FLYING, 10)
     assert h.core.fleet.phase[V] == Phase.FLYING
     h.send(V, h.gcs.mission_set_current_encode(int(h.core.sysids[V]), 1, 4))  # skip the waypoint
     assert last(h, "MISSION_CURRENT").seq == 4
-    h.run(40.0)
     f = h.core.fleet
+    run_until(h, lambda: f.phase[V] == Phase.GROUND_DISARMED, 40)
     assert f.phase[V] == Phase.GROUND_DISARMED and math.hypot(*f.local_ne(V)) < 1.5
     assert float(np.max(np.abs(f.local_ne(V)))) < 1.5
     assert h.command(V, M.MAV_CMD_DO_SET_MISSION_CURRENT, 0) == DENIED  # home is not an item to fly
