@@ -22,6 +22,7 @@ from sim_vehicle.config import (
     load_world,
     world_from_mapping,
 )
+from sim_vehicle.param_file import load_parm, merged
 
 
 def _speedup(text: str) -> float:
@@ -67,6 +68,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--lockstep-speedup", type=_speedup, help="with --lockstep: a speed cap (default max)")
     p.add_argument("--world", type=Path, help="world file (TOML; see sim_vehicle/README.md)")
+    p.add_argument("--defaults", type=Path, action="append", default=[], metavar="FILE",
+                   help="ArduPilot .parm parameter file (NAME VALUE per line, # comments) applied to every "
+                   "vehicle at start, after the world's [params]; repeatable")
     p.add_argument("--seed", type=int, help="seed of every random draw (default 0)")
     p.add_argument("--schedule", choices=SCHEDULES, help="activation schedule (default free)")
     p.add_argument("--k", type=int, help="k of the async / ssync k-bounded schedule")
@@ -162,6 +166,12 @@ def config_from_args(args: argparse.Namespace) -> SimConfig:
         perception["dialect"] = False
     if perception:
         cfg = replace(cfg, perception=replace(cfg.perception, **perception))
+    if args.defaults:
+        files = [load_parm(path) for path in args.defaults]
+        for path, parm in zip(args.defaults, files, strict=True):
+            for line, name in parm.skipped:
+                print(f"sim-vehicle: {path}:{line}: {name} is read-only here, skipped", file=sys.stderr)
+        cfg = replace(cfg, params=merged(cfg.params, *(parm.values for parm in files)))
     return cfg
 
 

@@ -20,6 +20,7 @@ from flock_mav.obstacles import ConvexPolygon, Disc, Obstacle, distance
 from flock_mav.protocol.frames import ned_to_thesis
 from flock_mav.protocol.geodesy import GeoPoint, TangentPlane
 from flock_mav.protocol.ports import DEFAULT_BASE_PORT, LOCALHOST, companion_port, swarm_port
+from sim_vehicle.param_file import check_value, params_table
 
 DEFAULT_ORIGIN = GeoPoint(-35.363261, 149.165230, 584.0)
 """ArduPilot SITL's default home (CMAC, Canberra)."""
@@ -290,6 +291,8 @@ class SimConfig:
     duration_s: float | None = None
     start_paused: bool = False
     security: Security = field(default_factory=Security)
+    params: tuple[tuple[str, float], ...] = ()
+    """Autopilot parameters set on every vehicle at start ([params], then --defaults files)."""
 
     def __post_init__(self) -> None:
         _check(self)
@@ -317,6 +320,8 @@ def _check(c: SimConfig) -> None:
     if not (isinstance(c.count, int) and 1 <= c.count <= 2000):
         raise bad("count", "must be an integer in [1, 2000]", c.count)
     check_seed("seed", c.seed)
+    for name, value in c.params:
+        check_value(name, value, f"params.{name}")
     if c.starts_ne and len(c.starts_ne) != c.count:
         raise bad("vehicles.positions_ne_m", f"must list exactly count = {c.count} positions", len(c.starts_ne))
     if c.layout not in LAYOUTS:
@@ -413,6 +418,7 @@ _SECTIONS = {
     "physics",
     "truth",
     "duration_s",
+    "params",
 }
 
 
@@ -516,6 +522,8 @@ def world_from_mapping(data: dict[str, Any], **overrides: Any) -> SimConfig:
         tr = _table(data["truth"], "truth", {"rate_hz"})
         if "rate_hz" in tr:
             kw["truth_rate_hz"] = _float(tr["rate_hz"], "truth.rate_hz")
+    if "params" in data:
+        kw["params"] = params_table(data["params"])
     kw.update({k: x for k, x in overrides.items() if x is not None})
     if overrides.get("count") is not None and "starts_ne" in kw and len(kw["starts_ne"]) != kw["count"]:
         raise ParameterError("count", "differs from the number of vehicles.positions_ne_m", kw["count"])

@@ -87,6 +87,9 @@ class SimCore:
         self.epoch_us = epoch_us
         self.fleet = FleetState(n, config.start_positions())
         self.params = ParamStore(n, [int(s) for s in self.sysids])
+        for name, value in config.params:
+            for i in range(n):
+                self.params.set(i, name, value)
         self.world = World(config, self.fleet, self.rng_world, backend)
         self.frame_us = self.world.frame_us
         self.rates = StreamRates(n, self.frame_us)

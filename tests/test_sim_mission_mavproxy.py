@@ -1,4 +1,4 @@
-"""Acceptance: MAVProxy 1.8 `wp load`, `wp list` and `mode auto` fly a three-waypoint mission."""
+"""Acceptance: MAVProxy 1.8 `param load`/`param save`, `wp load`, `wp list` and `mode auto` (one session)."""
 
 from __future__ import annotations
 
@@ -10,9 +10,12 @@ import time
 from pathlib import Path
 
 import pytest
+from pymavlink import mavutil
 
 from flock_mav.protocol.geodesy import TangentPlane
 from sim_vehicle.config import SimConfig
+from sim_vehicle.param_file import load_parm
+from sim_vehicle.params import TABLE
 from sim_vehicle.testing import SimProcess
 
 MAVPROXY = Path(sys.executable).parent / "mavproxy.py"
@@ -67,37 +70,46 @@ def stop(p: subprocess.Popen[str]) -> None:
         p.wait()
 
 
-def test_mavproxy_loads_lists_and_flies_a_mission(tmp_path):
+def test_mavproxy_loads_params_and_flies_a_mission(tmp_path):
     wps = waypoint_file(tmp_path / "square.txt")
+    parm = tmp_path / "fast.parm"
+    parm.write_text("# faster moves\nWPNAV_SPEED 800\nWPNAV_ACCEL 400   # cm/s/s\n")
     with SimProcess(["--count", "1", "--speedup", "20"], tmp_path / "sim") as sim:
         out = tmp_path / "mavproxy.out"
         env = dict(os.environ, MAVLINK20="1", HOME=str(tmp_path))
         p = subprocess.Popen(
             [sys.executable, str(MAVPROXY), "--master", f"udpout:127.0.0.1:{sim.ground_port(0)}", "--nowait",
-             "--source-system", "255", "--state-basedir", str(tmp_path), "--default-modules", "wp,mode,arm,cmdlong"],
+             "--source-system", "255", "--state-basedir", str(tmp_path), "--default-modules",
+             "param,wp,mode,arm,cmdlong"],
             stdin=subprocess.PIPE, stdout=out.open("w"), stderr=subprocess.STDOUT, env=env, text=True, cwd=tmp_path)
         try:
             assert wait_text(out, "online system 1", 20), out.read_text()
+            assert wait_text(out, f"Received {len(TABLE)} parameters", 20), out.read_text()
+            say(p, out, f"param load {parm}", "Loaded 2 parameters from")
+            say(p, out, f"param save {tmp_path / 'saved.parm'}", "Saved")
             say(p, out, f"wp load {wps}", "Sent all 7 waypoints")
             say(p, out, "wp list", "Saved 7 waypoints")
             say(p, out, "mode guided", "DO_SET_MODE: ACCEPTED")
             say(p, out, "arm throttle", "COMPONENT_ARM_DISARM: ACCEPTED")
             say(p, out, "mode auto", "AUTO")
-            track = []
             deadline = time.monotonic() + 40
-            while time.monotonic() < deadline:
-                v = sim.control("status")["vehicles"][0]
-                track.append((v["north_m"], v["east_m"], v["alt_m"]))
-                if not v["armed"] and len(track) > 20:
-                    break
-                time.sleep(0.05)
+            while (v := sim.control("status")["vehicles"][0])["armed"] and time.monotonic() < deadline:
+                time.sleep(0.1)
         finally:
             stop(p)
         text = out.read_text()
+    assert "changed WPNAV_SPEED from 500.000000 to 800.000000" in text and "(changed 2)" in text, text
+    saved = load_parm(tmp_path / "saved.parm")  # MAVProxy's own format reads back (system ids skipped)
+    assert dict(saved.values)["WPNAV_SPEED"] == 800 and {n for _, n in saved.skipped} == {
+        "SYSID_THISMAV", "SYSID_ENFORCE", "SYSID_MYGCS"}
     listed = (tmp_path / "way.txt").read_text().splitlines()
     assert len(listed) == 8 and listed[4].split("\t")[3] == "16"
     assert "waypoint 6" in text, text  # MISSION_CURRENT seen advancing to the landing
-    for north, east, alt in POINTS:
+    log = mavutil.mavlink_connection(str(tmp_path / "mav.tlog"))
+    track = []
+    while (m := log.recv_match(type="LOCAL_POSITION_NED")) is not None:
+        track.append((m.x, m.y, -m.z))
+    for north, east, alt in POINTS:  # within WPNAV_RADIUS (2 m) and a 4 Hz sample's travel
         closest = min(math.dist(t, (north, east, alt)) for t in track)
-        assert closest < 2.0, (north, east, alt, closest)
+        assert closest < 2.5, (north, east, alt, closest)
     assert not v["armed"] and v["mode"] == "AUTO" and math.hypot(v["north_m"], v["east_m"] - 15) < 2.0

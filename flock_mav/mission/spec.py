@@ -51,6 +51,7 @@ from sim_vehicle.config import (
     check_speedup,
     check_starts,
 )
+from sim_vehicle.param_file import params_table
 
 SCHEDULES = ("free", "fsync", "ssync", "async")
 STILL_SIGMAS = 6.0
@@ -277,6 +278,8 @@ class Mission:
     criteria: Criteria = field(default_factory=Criteria)
     description: str = ""
     raw: dict[str, Any] = field(default_factory=dict, repr=False)
+    autopilot_params: tuple[tuple[str, float], ...] = ()
+    """The top-level [params] table: ArduCopter parameters for every vehicle (sim_vehicle/param_file.py)."""
 
 
 def load_mission(path: str | Path) -> Mission:
@@ -355,6 +358,8 @@ def parse_mission(raw: dict[str, Any], file: str = "<mission>") -> Mission:
 
     obstacles = tuple(_obstacle(file, i, ob) for i, ob in enumerate(top.get("obstacles", list, [])))
     faults = tuple(_fault(file, i, f, count) for i, f in enumerate(top.get("faults", list, [])))
+    with _as_mission_error(file):
+        autopilot_params = params_table(top.get("params", dict, {}))
 
     c = top.table_of("criteria")
     criteria = Criteria(
@@ -376,7 +381,7 @@ def parse_mission(raw: dict[str, Any], file: str = "<mission>") -> Mission:
     mission = Mission(name=name, source=file, duration_s=duration_s, origin=origin, vehicles=vehicles,
                       algorithm=alg_name, params=None, schedule=schedule, leader=leader, sensing=sensing,
                       perception=perception, obstacles=obstacles, faults=faults, criteria=criteria,
-                      description=description, raw=raw)
+                      description=description, raw=raw, autopilot_params=autopilot_params)
     validate_mission(mission)
     return dataclasses.replace(mission, params=_params(mission, alg, p))
 

@@ -81,6 +81,8 @@ def world_document(m: Mission, seed: int | None = None) -> dict[str, Any]:
         doc["perception"] = {"source": p.source, "look": p.look, "rate_hz": p.rate_hz, "latency_ms": p.latency_ms,
                              "loss": p.loss, "range_m": "inf" if p.range_m is None else p.range_m,
                              "dialect": p.dialect}
+    if m.autopilot_params:
+        doc["params"] = dict(m.autopilot_params)
     return doc
 
 
