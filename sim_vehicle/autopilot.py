@@ -138,6 +138,8 @@ class Autopilot:
         for i in range(fleet.n):
             self.auto.missions[i].set_home(self._home_item(i))
         self._mission_link = [0] * fleet.n
+        self._uploads: set[int] = set()
+        """Vehicles with a mission upload in progress (their requests are resent by `update`)."""
         """The link each vehicle's latest mission upload came on (where its resends go)."""
         self.outbox: list[tuple[int, int | None, Reply]] = []
         """(vehicle, link or None for every link, reply) produced outside `handle` (by `update`)."""
@@ -341,9 +343,11 @@ class Autopilot:
         in_auto = (f.mode == AUTO) & ~f.crashed
         if in_auto.any():
             self.auto.update(self, now_us, in_auto)
-        for i, m in enumerate(self.auto.missions):
-            if m.uploading:
-                self._mission_out(i, self._mission_link[i], m.tick(now_us), self.outbox)
+        for i in list(self._uploads):
+            m = self.auto.missions[i]
+            self._mission_out(i, self._mission_link[i], m.tick(now_us), self.outbox)
+            if not m.uploading:
+                self._uploads.discard(i)
 
     def _check_fence(self) -> None:
         """Find new breaches of the fence and act on them (FENCE_ACTION)."""
@@ -798,6 +802,8 @@ class Autopilot:
         before = mission.version
         self._mission_link[i] = link
         self._mission_out(i, link, mission.on_count(m.count, m.mission_type, _source(m), self.now_us), out)
+        if mission.uploading:
+            self._uploads.add(i)
         self._mission_changed(i, before)
 
     def _on_mission_item(self, i: int, m: Any, link: int, out: Handled) -> None:
