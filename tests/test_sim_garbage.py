@@ -175,10 +175,17 @@ class FenceSeen:
     def __init__(self, sim: Simulation) -> None:
         self.radius = sim.core.params.column("FENCE_RADIUS").copy()
         self.alt = sim.core.params.column("FENCE_ALT_MAX").copy()
+        self.home_shift = np.zeros(sim.core.n)
+        """How far DO_SET_HOME ever moved each home (the fence's centre) from the LOCAL_NED origin."""
 
     def update(self, sim: Simulation) -> None:
-        np.maximum(self.radius, sim.core.params.column("FENCE_RADIUS"), out=self.radius)
-        np.maximum(self.alt, sim.core.params.column("FENCE_ALT_MAX"), out=self.alt)
+        p, f = sim.core.params, sim.core.fleet
+        np.maximum(self.radius, p.column("FENCE_RADIUS"), out=self.radius)
+        np.maximum(self.alt, p.column("FENCE_ALT_MAX"), out=self.alt)
+        off = p.column("FENCE_ENABLE") == 0  # DO_FENCE_ENABLE 0 (or a PARAM_SET): no bound from then on
+        self.radius[off] = np.inf
+        self.alt[off] = np.inf
+        np.maximum(self.home_shift, np.hypot(*(f.home_pos_ne - f.home_ne).T), out=self.home_shift)
 
 
 def _sane(sim: Simulation, fence: FenceSeen) -> None:
@@ -186,7 +193,7 @@ def _sane(sim: Simulation, fence: FenceSeen) -> None:
     for name in ("pos_ne", "vel_ne", "alt_m", "climb_m_s", "target_ne", "target_vel_ne", "target_alt_m", "yaw_rad"):
         assert np.isfinite(getattr(f, name)).all(), name
     dist = np.hypot(*(f.pos_ne - f.home_ne).T)
-    assert (dist <= fence.radius + 5).all()
+    assert (dist <= fence.radius + fence.home_shift + 5).all()
     assert (f.alt_m <= fence.alt + 1).all() and (f.alt_m >= 0).all()
     assert (np.hypot(*f.vel_ne.T) <= 20.5).all()
     for k, p in enumerate(TABLE):
