@@ -87,6 +87,9 @@ class SimCore:
         self.epoch_us = epoch_us
         self.fleet = FleetState(n, config.start_positions())
         self.params = ParamStore(n, [int(s) for s in self.sysids])
+        for name, value in config.params:
+            for i in range(n):
+                self.params.set(i, name, value)
         self.world = World(config, self.fleet, self.rng_world, backend)
         self.frame_us = self.world.frame_us
         self.rates = StreamRates(n, self.frame_us)
@@ -195,6 +198,9 @@ class SimCore:
     def step(self, wall_s: float, lockstep: bool = False) -> None:
         """Advance the world by one frame and send what is due."""
         self.autopilot.update(self.now_us)
+        for i, link, r in self.autopilot.drain():
+            for port in self.ports[i] if link is None else (self.ports[i][link],):
+                port.send(REPLY, r.spec, r.payload)
         for c in self.world.step(self.now_us):
             self._event(
                 mavlink.FLOCK_EVENT_COLLISION,
