@@ -9,9 +9,10 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from flock_mav import __version__
 from flock_mav.errors import FlockMavError, ParameterError
 from flock_mav.lifeline import watch_parent
-from flock_mav.protocol.ports import DEFAULT_BASE_PORT, LOCALHOST, control_port
+from flock_mav.protocol.ports import DEFAULT_BASE_PORT, GCS_PORT, LOCALHOST, control_port
 from sim_vehicle.config import (
     LOOK_TRIGGERS,
     PERCEPTION_SOURCES,
@@ -36,11 +37,13 @@ def _speedup(text: str) -> float:
     return value
 
 
-def _host_port(text: str) -> tuple[str, int]:
-    host, sep, port = text.rpartition(":")
-    if not sep or not port.isdigit() or not 0 < int(port) < 65536:
-        raise argparse.ArgumentTypeError(f"expected HOST:PORT, got {text!r}")
-    return host or LOCALHOST, int(port)
+def _out(text: str) -> tuple[str, int]:
+    from sim_vehicle.gcs_out import parse_out
+
+    try:
+        return parse_out(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -48,9 +51,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="sim-vehicle",
         description="N simulated ArduCopters in one pymunk world, each a MAVLink autopilot on UDP. "
-        "Vehicle i has sysid i+1, a ground link on P+10i and a companion link on P+10i+1; "
-        "the control interface (JSON lines over TCP) is on P+2.",
+        "Vehicle i has sysid i+1, a ground link on P+10i and a companion link on P+10i+1 "
+        f"(P = {DEFAULT_BASE_PORT}, as ArduPilot SITL); the control interface (JSON lines over TCP) is on P+2. "
+        f"A ground station on {GCS_PORT} sees the whole fleet with --out udp:127.0.0.1:{GCS_PORT}.",
     )
+    p.add_argument("--version", action="version", version=f"sim-vehicle (flock-mav) {__version__}")
     p.add_argument("--count", "-n", type=int, help="number of vehicles (default 1, or the world file's)")
     p.add_argument(
         "--base-port",
@@ -81,10 +86,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--out",
         action="append",
-        type=_host_port,
+        type=_out,
         default=[],
-        metavar="HOST:PORT",
-        help="also push vehicle i's ground link to HOST:PORT+10i (repeatable)",
+        metavar="udp:HOST:PORT",
+        help="stream every vehicle's ground link (each its own sysid) to this one address through one socket, "
+        "and route the commands it sends back by target system, as MAVProxy --out does (repeatable; unsigned, "
+        "pinned to that address: docs/security.md)",
     )
     p.add_argument("--tlog", type=Path, help="write the world's ground-truth tlog here")
     p.add_argument("--link-tlogs", type=Path, metavar="DIR", help="record every link to DIR/vehicleNNN-LINK.tlog")
@@ -181,6 +188,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         what = "every link is unsigned" if sec.signing_key is None else "the ground links are unsigned"
         print(f"sim-vehicle: warning: bound to {cfg.bind} and {what}: anyone on that network who can send from "
               "(or forge) a paired station's address can fly the vehicles (docs/security.md)", file=sys.stderr)
+    for host, port in cfg.outs:
+        if sec.signing_key is not None:
+            print(f"sim-vehicle: warning: --out udp:{host}:{port} is unsigned: whoever can send from (or forge) "
+                  "that address can fly every vehicle (docs/security.md)", file=sys.stderr)
 
     try:
         sim = Simulation(cfg)
@@ -199,6 +210,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             )
         if len(info["vehicles"]) > len(shown):
             print(f"... and {len(info['vehicles']) - len(shown)} more (ports every 10)")
+        for out in info["outs"]:
+            print(f"ground-station out: every vehicle to udp {out['host']}:{out['port']} (from udp "
+                  f"{out['bind']}:{out['local_port']}; unsigned, pinned to that address)")
         speed = "lockstep" if cfg.lockstep else ("max" if math.isinf(cfg.speedup) else f"{cfg.speedup:g}x")
         expected = control_port(cfg.base_port) if cfg.base_port else info["control_port"]
         sec = cfg.security

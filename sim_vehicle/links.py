@@ -5,7 +5,8 @@ numbers), signs it on a signed link, and passes it down the chain of wrappers (f
 endpoint. Inbound: each datagram is first judged by the link's security (flock_mav/protocol/
 link_security.py: signature, accepted system ids, pairing), then goes up the chain before it is
 decoded. A UDP endpoint streams to the peers its security paired (senders of valid frames from
-accepted ids, never of noise), plus any fixed `--out` address.
+accepted ids, never of noise), plus any ground-station out (gcs_out.py: one socket shared by
+every vehicle, `--out udp:HOST:PORT`).
 """
 
 from __future__ import annotations
@@ -85,10 +86,17 @@ def bind_or_explain(sock: socket.socket, bind: str, port: int, what: str) -> Non
         raise PortInUseError(f"cannot bind {proto} {bind}:{port} ({what}): {exc.strerror}") from None
 
 
+class Out(Protocol):
+    """A fixed destination that also gets every frame of a link (gcs_out.GcsOut)."""
+
+    def send(self, frame: bytes) -> None:
+        """Send one datagram."""
+
+
 class UdpEndpoint:
     """A bound, non-blocking UDP socket that streams to its peers (learned) and outs (fixed)."""
 
-    def __init__(self, bind: str, port: int, what: str, outs: tuple[tuple[str, int], ...] = ()) -> None:
+    def __init__(self, bind: str, port: int, what: str, outs: Sequence[Out] = ()) -> None:
         self.what = what
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         bind_or_explain(self.sock, bind, port, what)
@@ -108,8 +116,8 @@ class UdpEndpoint:
             self.tap.add_datagram(frame)
         for addr in self.peers or ():
             self._sendto(frame, addr)
-        for addr in self.outs:
-            self._sendto(frame, addr)
+        for out in self.outs:
+            out.send(frame)
 
     def sendto(self, frame: bytes, addr: tuple[str, int]) -> None:
         """Send one datagram to one address (an answer to a sender that is no peer)."""
@@ -295,7 +303,7 @@ class LinkPort:
             if isinstance(self.endpoint, UdpEndpoint):
                 self.endpoint.peers = sec.peer_list()
             for frame in verdict.denied:
-                self._deny(frame, source)
+                self._deny(frame, self._reply_to(source))
             if not verdict.data:
                 return []
             datagram = verdict.data
@@ -303,7 +311,35 @@ class LinkPort:
         self._tap_in(out)
         return out
 
-    def _deny(self, frame: bytes, source: tuple[str, int] | None) -> None:
+    def deliver_from(self, datagram: bytes, security: LinkSecurity, reply: Callable[[bytes], None]) -> list[bytes]:
+        """Inbound frames for this vehicle from a ground-station out (gcs_out.py) -> datagrams it receives now.
+
+        Judged by `security` (the out's judge for this vehicle), never paired with this link's own
+        peers; a refused command is answered through `reply` (the out's socket).
+        """
+        verdict = security.inbound(datagram, None)
+        tap = self.endpoint.tap
+
+        def answer(ack: bytes) -> None:
+            if tap is not None:
+                tap.add_datagram(ack)
+            reply(ack)
+
+        for frame in verdict.denied:
+            self._deny(frame, answer)
+        if not verdict.data:
+            return []
+        out = self.top.deliver(verdict.data, self.clock_us())
+        self._tap_in(out)
+        return out
+
+    def _reply_to(self, source: tuple[str, int] | None) -> Callable[[bytes], None] | None:
+        endpoint = self.endpoint
+        if source is None or not isinstance(endpoint, UdpEndpoint):
+            return None
+        return lambda ack: endpoint.sendto(ack, source)
+
+    def _deny(self, frame: bytes, reply: Callable[[bytes], None] | None) -> None:
         """Answer a command refused for its sender's system id (every command gets one COMMAND_ACK)."""
         sysid, compid, msg_id = frame[5], frame[6], frame[7] | frame[8] << 8 | frame[9] << 16
         spec = codec.spec("COMMAND_LONG" if msg_id == mavlink.MAVLINK_MSG_ID_COMMAND_LONG else "COMMAND_INT")
@@ -317,8 +353,8 @@ class LinkPort:
         ack = self._frame(_COMMAND_ACK, codec.payload(_COMMAND_ACK, {
             "command": fields["command"], "result": mavlink.MAV_RESULT_DENIED,
             "target_system": sysid, "target_component": compid}))
-        if source is not None and isinstance(self.endpoint, UdpEndpoint):
-            self.endpoint.sendto(ack, source)
+        if reply is not None:
+            reply(ack)
 
     def poll(self) -> list[bytes]:
         """Release held traffic; returns inbound datagrams due now."""

@@ -36,6 +36,7 @@ from sim_vehicle.config import SimConfig
 from sim_vehicle.control_interface import ControlServer, Deferred
 from sim_vehicle.core import REPLY, SimCore
 from sim_vehicle.faults import Delayed, DialectOff, Lossy, Silenced, SnapshotsStopped
+from sim_vehicle.gcs_out import GcsOut
 from sim_vehicle.links import LinkPort, SinkEndpoint, Tap, UdpEndpoint, security_for
 from sim_vehicle.state import Phase
 from sim_vehicle.swarm_radio import SwarmRadio
@@ -119,6 +120,14 @@ class Simulation:
         def sim_us() -> int:
             return core.now_us
 
+        sec = c.security
+        self._outs: list[GcsOut] = []
+        if not sink:
+            policies = [SysidPolicy(sec.sysid_enforce, sec.sysid_mygcs, int(s)) for s in core.sysids]
+            for k, address in enumerate(c.outs):
+                out = GcsOut(address, [int(s) for s in core.sysids], policies, time.time)
+                self._outs.append(out)
+                self.sel.register(out.sock, selectors.EVENT_READ, ("out", k))
         for i in range(core.n):
             pair: list[UdpEndpoint | SinkEndpoint] = []
             for link in (LINK_GROUND, LINK_COMPANION):
@@ -129,7 +138,7 @@ class Simulation:
                         port = ground_port(c.base_port, i) if link == LINK_GROUND else companion_port(c.base_port, i)
                     else:
                         port = 0
-                    outs = tuple((h, p + 10 * i) for h, p in c.outs) if link == LINK_GROUND else ()
+                    outs = self._outs if link == LINK_GROUND else ()
                     ep = UdpEndpoint(c.bind, port, f"vehicle {i} {LINK_NAMES[link]} link", outs)
                     self.sel.register(ep.sock, selectors.EVENT_READ, ("udp", (i, link)))
                 if c.link_tlog_dir is not None:
@@ -138,7 +147,7 @@ class Simulation:
                     ep.tap = Tap(w, unix_us)
                 pair.append(ep)
             self._endpoints.append(pair)
-            sec, sysid = c.security, int(core.sysids[i])
+            sysid = int(core.sysids[i])
             policy = SysidPolicy(sec.sysid_enforce, sec.sysid_mygcs, sysid)
             self.ports.append(
                 [LinkPort(ep, codec.Channel(sysid, AUTOPILOT_COMPID), sim_us,
@@ -180,6 +189,8 @@ class Simulation:
             "truth_tlog": str(c.truth_tlog) if c.truth_tlog else None,
             "perception": {"source": c.perception.source, "look": c.perception.look,
                            "dialect": c.perception.dialect},
+            "outs": [{"host": o.address[0], "port": o.address[1], "bind": o.sock.getsockname()[0],
+                      "local_port": o.port} for o in self._outs],
             "vehicles": [
                 {
                     "index": i,
@@ -297,6 +308,8 @@ class Simulation:
                 self._udp(key.fileobj, *where)  # type: ignore[arg-type]
             elif kind == "swarm":
                 self._swarm_in(key.fileobj, where)  # type: ignore[arg-type]
+            elif kind == "out":
+                self._out_in(self._outs[where])  # type: ignore[index]
             elif kind == "wake":
                 self._signals.drain()
             elif control is not None:
@@ -314,6 +327,19 @@ class Simulation:
                 return  # e.g. an ICMP error surfaced on this socket; UDP carries on
             for d in self.ports[i][link].deliver(data, addr):  # its security pairs the sender, or not
                 self._datagram(i, link, d)
+
+    def _out_in(self, out: GcsOut) -> None:
+        """A ground-station out's datagrams: each frame to the vehicle it targets (every vehicle if none)."""
+        for _ in range(MAX_DATAGRAMS_PER_WAKE):
+            try:
+                data, addr = out.sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                return
+            for i, frames in out.receive(data, addr).items():
+                for d in self.ports[i][LINK_GROUND].deliver_from(frames, out.security[i], out.send):
+                    self._datagram(i, LINK_GROUND, d)
 
     def _swarm_in(self, sock: socket.socket, i: int) -> None:
         """What an agent sends on its swarm connection only tells the radio where to deliver (if it passes
@@ -584,6 +610,8 @@ class Simulation:
                 ep.close()
         for ep in self._swarm:
             ep.close()
+        for out in getattr(self, "_outs", ()):
+            out.close()
         self.sel.close()
 
 

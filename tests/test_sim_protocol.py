@@ -135,12 +135,12 @@ def test_body_frame_rotation_round_trips(yaw_deg):
         assert (n, e) == pytest.approx((-1.0, 2.0))
 
 
-def test_ports_follow_the_sim_vehicle_convention():
-    assert ports.DEFAULT_BASE_PORT == 14550
-    assert [ports.ground_port(14550, i) for i in range(3)] == [14550, 14560, 14570]
-    assert [ports.companion_port(14550, i) for i in range(3)] == [14551, 14561, 14571]
-    assert ports.control_port(14550) == 14552
-    assert ports.highest_port(14550, 3) == 14571
+def test_ports_follow_the_sitl_convention():
+    assert ports.DEFAULT_BASE_PORT == 5760
+    assert [ports.ground_port(5760, i) for i in range(3)] == [5760, 5770, 5780]
+    assert [ports.companion_port(5760, i) for i in range(3)] == [5761, 5771, 5781]
+    assert ports.control_port(5760) == 5762
+    assert ports.highest_port(5760, 3) == 5781
 
 
 def test_sysids_are_index_plus_one_and_truth_ids_stay_unique_beyond_254():

@@ -18,7 +18,7 @@ if TYPE_CHECKING:
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Options of `flock-mav agent`."""
-    p.add_argument("--connect", required=True, help="pymavlink connection, e.g. udpout:127.0.0.1:14551")
+    p.add_argument("--connect", required=True, help="pymavlink connection, e.g. udpout:127.0.0.1:5761")
     p.add_argument("--algorithm", required=True, help=f"one of: {', '.join(algorithms.names())}")
     p.add_argument("--param", action="append", default=[], metavar="KEY=VALUE", help="algorithm parameter")
     p.add_argument("--params-json", help="algorithm parameters as a JSON object (the mission runner uses this)")

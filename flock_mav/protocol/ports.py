@@ -1,13 +1,18 @@
-"""UDP ports of a simulated fleet: ArduPilot's sim_vehicle.py convention, defined once.
+"""UDP ports of a simulated fleet: ArduPilot SITL's convention, defined once.
 
-Vehicle i (0-based) has a ground-station link on P + 10 i and a companion (onboard agent) link on
-P + 10 i + 1, P = 14550 by default, and with telemetry perception a swarm link (the swarm radio's
-fixes for its agent) on P + 10 i + 3. The simulator's control interface is TCP on P + 2.
+Vehicle i (0-based) serves its ground-station link on P + 10 i and its companion (onboard agent)
+link on P + 10 i + 1, P = 5760 by default as ArduPilot SITL's instance i serves SERIAL0 on TCP
+5760 + 10 i (ours are UDP); with telemetry perception a swarm link (the swarm radio's fixes for its
+agent) on P + 10 i + 3. The simulator's control interface is TCP on P + 2. No vehicle binds 14550
+(GCS_PORT), where QGroundControl and MAVProxy listen: `--out udp:127.0.0.1:14550` streams the whole
+fleet there through one socket (sim_vehicle/gcs_out.py).
 """
 
 from __future__ import annotations
 
-DEFAULT_BASE_PORT = 14550
+DEFAULT_BASE_PORT = 5760
+GCS_PORT = 14550
+"""Where ground stations listen (QGroundControl binds 0.0.0.0:14550; `mavproxy.py --master udpin:0.0.0.0:14550`)."""
 PORT_STRIDE = 10
 GROUND_OFFSET = 0
 COMPANION_OFFSET = 1
