@@ -22,6 +22,15 @@ NOT_FLOWN = "nothing flew"
 """The value of every criterion of a run that ended before the handover."""
 
 
+def _gcs_address(text: str) -> tuple[str, int]:
+    from sim_vehicle.gcs_out import parse_out
+
+    try:
+        return parse_out(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Options of `flock-mav run`."""
     p.add_argument("mission", metavar="MISSION", help="mission TOML file (validated before anything starts)")
@@ -30,6 +39,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--live", action="store_true",
                    help="serve a live view of the flight on 127.0.0.1 (a free port; the printed URL carries its "
                         "token)")
+    p.add_argument("--gcs", action="append", type=_gcs_address, default=[], metavar="udp:HOST:PORT",
+                   help="also stream every vehicle (each its own sysid) to a ground station listening there, e.g. "
+                        "udp:127.0.0.1:14550 for QGroundControl or `mavproxy.py --master udpin:0.0.0.0:14550` "
+                        "(repeatable; unsigned, pinned to that address; docs/security.md)")
     p.add_argument("--overwrite", action="store_true",
                    help="replace the previous run in --out (its files are removed first); without it a used "
                         "run folder is refused")
@@ -285,12 +298,13 @@ def finish(mission: Mission, state: RunState, signals: StopSignals | None = None
 
 def fly_and_finish(path: str | Path, out_dir: str | Path | None, progress: Callable[[str], None] = print,
                    speedup: float | None = None, overwrite: bool = False,
-                   observer: StatusObserver | None = None) -> tuple[dict[str, Any], RunState]:
+                   observer: StatusObserver | None = None,
+                   gcs: tuple[tuple[str, int], ...] = ()) -> tuple[dict[str, Any], RunState]:
     """Fly a mission file and write its metrics.json and summary.json; every stop signal from the start
     to the written summary is recorded, none cuts the review or the summary short."""
     with StopSignals() as signals:
         mission, state = run_mission(path, out_dir, progress, speedup=speedup, overwrite=overwrite,
-                                     signals=signals, observer=observer)
+                                     signals=signals, observer=observer, gcs=gcs)
         return finish(mission, state, signals, progress), state
 
 
@@ -305,7 +319,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         doc, state = fly_and_finish(args.mission, args.out, progress=lambda s: print(s, flush=True),
                                     speedup=args.speedup, overwrite=args.overwrite,
-                                    observer=None if view is None else view.observe)
+                                    observer=None if view is None else view.observe,
+                                    gcs=tuple(getattr(args, "gcs", ()) or ()))
     finally:
         if view is not None:
             view.close()

@@ -26,6 +26,7 @@ import numpy as np
 
 from flock_mav.errors import FlockMavError
 from flock_mav.mission import live as live_figures
+from flock_mav.mission.attach import attach_lines
 from flock_mav.mission.control import AsyncSimControl, ControlError
 from flock_mav.mission.gcs import GroundStation
 from flock_mav.mission.processes import Child, Supervisor
@@ -186,8 +187,11 @@ class MissionRunner:
 
     def __init__(self, mission: Mission, out_dir: Path, progress: Callable[[str], None] = print,
                  speedup: float | None = None, lockstep: bool | None = None,
-                 signals: StopSignals | None = None, observer: StatusObserver | None = None) -> None:
+                 signals: StopSignals | None = None, observer: StatusObserver | None = None,
+                 gcs: tuple[tuple[str, int], ...] = ()) -> None:
         self.m = mission
+        self.gcs = gcs
+        """Ground stations every vehicle is streamed to (`--gcs udp:HOST:PORT`: the simulator's --out)."""
         self.observer = observer
         """Called with every status polled after the handover (the live view); it must not block."""
         self.out = out_dir
@@ -226,6 +230,8 @@ class MissionRunner:
                 "--link-tlogs", str(self.out / LINKS_DIR)]
         assert self.secrets is not None
         argv += self.secrets.sim_args()
+        for host, port in self.gcs:
+            argv += ["--out", f"udp:{host}:{port}"]
         argv += ["--lockstep"] if self.lockstep else ["--speedup", "max" if self.speedup == float("inf")
                                                       else str(self.speedup)]
         self.sim = self.sup.start("sim", argv, self.out / SIM_LOG)
@@ -358,6 +364,8 @@ class MissionRunner:
         try:
             world = self._prepare()
             await self._start_sim(world)
+            for line in attach_lines(self.ready, self.out):
+                self.progress(line)
             self._start_agents()
             gcs = GroundStation([int(v["ground_port"]) for v in self.ready["vehicles"]],
                                 log_path=self.out / GCS_LOG)
@@ -522,12 +530,13 @@ def _tail(path: Path, lines: int = 5) -> str:
 def run_mission(path: str | Path, out_dir: str | Path | None = None, progress: Callable[[str], None] = print,
                 speedup: float | None = None, overwrite: bool = False,
                 signals: StopSignals | None = None,
-                observer: StatusObserver | None = None) -> tuple[Mission, RunState]:
+                observer: StatusObserver | None = None,
+                gcs: tuple[tuple[str, int], ...] = ()) -> tuple[Mission, RunState]:
     """Load, validate and fly a mission file (nothing starts if the file is invalid or the run folder
     is a used one and `overwrite` is not given); `observer` sees every status after the handover."""
     mission = with_overrides(load_mission(path), speedup=speedup)
     out = Path(out_dir) if out_dir else Path("runs") / f"{mission.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     claim_run_folder(out, overwrite)
-    runner = MissionRunner(mission, out, progress, signals=signals, observer=observer)
+    runner = MissionRunner(mission, out, progress, signals=signals, observer=observer, gcs=gcs)
     state = asyncio.run(runner.fly())
     return mission, state
