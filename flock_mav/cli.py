@@ -7,8 +7,10 @@ import importlib
 import sys
 from collections.abc import Sequence
 
+from flock_mav import __version__
 from flock_mav.errors import FlockMavError
 from flock_mav.lifeline import GRACE_S, watch_parent
+from flock_mav.protocol.ports import GCS_PORT
 
 # subcommand -> (module, one-line help). Each module has add_arguments(parser) and run(args) -> int.
 _COMMANDS: dict[str, tuple[str, str]] = {
@@ -22,12 +24,30 @@ _COMMANDS: dict[str, tuple[str, str]] = {
     "flocking-table": ("flock_mav.lcm.flocking_summary", "chapter 7 scenarios: algorithm x metric table over seeds"),
     "review": ("flock_mav.review.cli", "metrics, plots and a report from MAVLink logs or engine traces"),
     "sweep": ("flock_mav.sweep.cli", "many runs over parameters and seeds (process pool or Ray); `sweep report DIR`"),
+    "dialect": ("flock_mav.dialect_cmd", "let pymavlink's tools (mavlogdump.py, mavloss.py ...) decode our logs"),
 }
 
 
+DESCRIPTION = ("Fault-tolerant flocking for drone swarms over MAVLink: fly a swarm of simulated ArduCopters "
+               "with one onboard agent each, watch it in your ground station, and review its logs.")
+EPILOG = f"""examples:
+  flock-mav demo                                          the shipped crash mission, with its summary
+  flock-mav check missions/*.toml                         validate mission files
+  flock-mav run missions/ft-async-crash.toml --out runs/ft1
+  flock-mav run MISSION --gcs udp:127.0.0.1:{GCS_PORT}         ...and watch it in QGroundControl or
+                                                          `mavproxy.py --master udpin:0.0.0.0:{GCS_PORT}`
+  flock-mav review runs/ft1 --html report.html            metrics and a report from the run's logs
+  flock-mav dialect --install                             let pymavlink's tools (mavlogdump.py ...) read our logs
+  sim-vehicle --count 3 --out udp:127.0.0.1:{GCS_PORT}           the simulator alone (vehicle i: sysid i + 1)
+
+`flock-mav COMMAND --help` gives each command's options; README.md walks through them."""
+
+
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
-    """The parser; imports the module of `only` (or of every subcommand when None)."""
-    parser = argparse.ArgumentParser(prog="flock-mav", description=__doc__)
+    """The parser; imports the module of `only` (of every subcommand when None, of none when "")."""
+    parser = argparse.ArgumentParser(prog="flock-mav", description=DESCRIPTION, epilog=EPILOG,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"flock-mav {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name, (module, help_text) in _COMMANDS.items():
         p = sub.add_parser(name, help=help_text, description=help_text)
@@ -51,7 +71,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     watch_parent(ORPHANED_RUN_GRACE_S if command == "run" else GRACE_S)
     prog = f"flock-mav {command}" if command in _COMMANDS else "flock-mav"
     try:  # building the parser imports the subcommand's module (seconds): a Ctrl-C there is one line too
-        args = build_parser(command if command in _COMMANDS else None).parse_args(argv)
+        # no command (--help, --version, a typo): import no subcommand's module, so the answer is instant
+        args = build_parser(command if command in _COMMANDS else "").parse_args(argv)
         return int(args._run(args) or 0)
     except FlockMavError as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)

@@ -5,7 +5,8 @@ LOCAL_POSITION_NED (its own frame) and GLOBAL_POSITION_INT at `rate_hz`, HEARTBE
 HOME_POSITION + GPS_GLOBAL_ORIGIN at the start and every 10 s. Events are FLOCK_EVENT (dialect).
 Beyond 254 vehicles the component id tells vehicles with the same system id apart
 (flock_mav.protocol.identity.truth_index). Written with one write() per frame, so a killed
-simulator leaves a tlog readable up to its last frame.
+simulator leaves a tlog readable up to its last frame. Stamps never step back: a frame's events are
+written before the state stamped at its end (pymavlink's tools take time from the stamps).
 """
 
 from __future__ import annotations
@@ -37,9 +38,12 @@ class TruthLog:
         self._next_home = 0
         self._next_heartbeat = 0
         self._all = np.arange(n)
+        self._last_stamp = 0
+        """The latest stamp written: no record is stamped before it (world.tlog is monotonic)."""
 
     def _stamp(self) -> int:
-        return self.core.epoch_us + self.core.now_us
+        self._last_stamp = self.core.epoch_us + self.core.now_us
+        return self._last_stamp
 
     def _write_all(self, name: str) -> None:
         spec = codec.spec(name)
@@ -52,6 +56,9 @@ class TruthLog:
         """Record what is due after one frame of the core, then hand it all to the OS."""
         core = self.core
         now = core.now_us
+        if core.events:  # first: they happened during the frame, before the state stamped at its end
+            for ev in sorted(core.events, key=lambda e: e.t_us):
+                self.event(ev)
         if now >= self._next_home:
             self._write_all("HOME_POSITION")
             self._write_all("GPS_GLOBAL_ORIGIN")
@@ -65,9 +72,6 @@ class TruthLog:
             self._next_state += self.every_us
             if self._next_state <= now:
                 self._next_state = now + self.every_us
-        if core.events:
-            for ev in core.events:
-                self.event(ev)
         self.writer.flush()
 
     def event(self, ev: TruthEvent) -> None:
@@ -87,7 +91,9 @@ class TruthLog:
             "kind": ev.kind,
         }
         ch = self.channels[ev.vehicle]
-        self.writer.add(self.core.epoch_us + ev.t_us, ch.pack_payload(_EVENT, codec.payload(_EVENT, fields)))
+        # stamps never step back (pymavlink's tools read time from them); the event's own time is time_boot_ms
+        stamp = max(self.core.epoch_us + ev.t_us, self._last_stamp)
+        self.writer.add(stamp, ch.pack_payload(_EVENT, codec.payload(_EVENT, fields)))
 
     def close(self) -> None:
         """Write the last state and close."""
