@@ -26,6 +26,7 @@ import numpy as np
 from flock_mav.errors import PeerError
 from flock_mav.protocol.geodesy import GeoPoint, TangentPlane
 from flock_mav.protocol.identity import AGENT_COMPID, GCS_SYSID, truth_index
+from flock_mav.protocol.modes import CopterMode
 from flock_mav.protocol.units import e7_to_deg
 from flock_mav.review.link_security import signed_mask
 from flock_mav.review.record import Activation, Collision, Corruption, Crash, LinkLog, RunRecord, SourceNote, Track
@@ -176,6 +177,9 @@ class _Events:
     answers: dict[tuple[int, int], tuple[float, tuple[float, float] | None]] = field(default_factory=dict)
     corruptions: list[Corruption] = field(default_factory=list)
     stragglers: int = 0
+    """Activations not answered in time while their vehicle flew in GUIDED (its agent at work)."""
+    stragglers_stopped: int = 0
+    """Those whose vehicle was no longer in GUIDED (landing: its agent had stopped), not counted above."""
 
 
 def _ned_xy(home: dict[int, np.ndarray], vid: int, north: float, east: float) -> tuple[float, float] | None:
@@ -185,6 +189,29 @@ def _ned_xy(home: dict[int, np.ndarray], vid: int, north: float, east: float) ->
     return float(h[0] + east), float(h[1] + north)
 
 
+HEARTBEAT_LAG_US = 1_000_000
+"""The world tlog's heartbeats are 1 Hz: a vehicle's mode at t is the one its heartbeat shows within 1 s."""
+
+
+class _Modes:
+    """Each vehicle's mode over time by a world tlog's heartbeats (decoded on first use)."""
+
+    def __init__(self, s: TlogScan) -> None:
+        self.scan = s
+        self._hb: tuple[np.ndarray, np.ndarray] | None = None
+
+    def in_guided(self, vehicle: int, t_us: int) -> bool:
+        """Whether `vehicle` was in GUIDED at t_us (True when no heartbeat says otherwise)."""
+        if self._hb is None:
+            hb = self.scan.decode("HEARTBEAT") if self.scan.has("HEARTBEAT") else np.zeros(0)
+            self._hb = (hb, vehicle_ids(self.scan, hb) if len(hb) else np.zeros(0, dtype=np.int64))
+        hb, ids = self._hb
+        if not len(hb):
+            return True
+        mine = hb[(ids == vehicle) & (hb["t_us"] <= t_us + HEARTBEAT_LAG_US)]
+        return not len(mine) or int(mine["custom_mode"][-1]) == CopterMode.GUIDED
+
+
 def _events(scans: list[TlogScan], t0_us: int, epoch_us: int, home: dict[int, np.ndarray]) -> _Events:
     mav = own_dialect()
     out = _Events()
@@ -192,6 +219,7 @@ def _events(scans: list[TlogScan], t0_us: int, epoch_us: int, home: dict[int, np
         return out
     for s in scans:
         if s.has("FLOCK_EVENT"):
+            modes = _Modes(s)
             ev = s.decode("FLOCK_EVENT")
             for e in ev:
                 t = (int(e["t_us"]) - t0_us) / 1e6
@@ -208,7 +236,10 @@ def _events(scans: list[TlogScan], t0_us: int, epoch_us: int, home: dict[int, np
                 elif kind == mav.FLOCK_EVENT_ANSWER:
                     out.answers[(vid, int(e["snapshot_id"]))] = (t, at)
                 elif kind == mav.FLOCK_EVENT_STRAGGLER:
-                    out.stragglers += 1
+                    if modes.in_guided(vid, int(e["t_us"])):
+                        out.stragglers += 1
+                    else:
+                        out.stragglers_stopped += 1
         if s.has("FLOCK_AGENT_FAULT"):
             for f in s.decode("FLOCK_AGENT_FAULT"):
                 if int(f["kind"]) == mav.FLOCK_AGENT_FAULT_MEMORY_CORRUPTION:
@@ -378,8 +409,10 @@ def record_from_scans(scans: list[TlogScan], source: str = "tlog", origin: GeoPo
                               for (v, sid), t in sorted(ev.looks.items(), key=lambda kv: kv[1])]
     else:
         record.activations.sort(key=lambda a: (a.t_look, a.robot))
-    if ev.stragglers:
-        record.remarks.append(f"{ev.stragglers} activations were not answered in time (stragglers)")
+    if ev.stragglers or ev.stragglers_stopped:
+        record.remarks.append(f"{ev.stragglers} activations were not answered in time (stragglers)" + (
+            f"; {ev.stragglers_stopped} more after their vehicle left GUIDED (landing: its agent had stopped) are "
+            "not counted" if ev.stragglers_stopped else ""))
     if ref is not None:
         record.reference = {"lat_deg": ref.lat_deg, "lon_deg": ref.lon_deg}
     record.remarks.extend(sorted(set(remarks)))
