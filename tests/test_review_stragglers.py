@@ -15,7 +15,6 @@ from flock_mav.protocol.modes import CopterMode
 from flock_mav.review.load import load_runs
 from sim_vehicle.testing import SimProcess
 
-
 WORLD = """
 [vehicles]
 count = 2
