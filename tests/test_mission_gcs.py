@@ -152,3 +152,23 @@ def test_mavflightmodes_per_vehicle(flown, site):
     for part in per_log:
         modes = re.findall(r"MAV.flightmode=(\w+)", part)
         assert modes[0] == "STABILIZE" and "GUIDED" in modes and modes[-1] == "LAND", text
+
+
+def test_review_link_health_per_sender_with_the_shared_counter_and_the_speedup(flown):
+    """MAVSDK numbers its frames with one counter across its 3 connections and heartbeats at 1 Hz of the
+    wall clock (5 s of sim time at 5x): neither is loss or a link fault (they were, before)."""
+    from flock_mav.mission.spec import load_mission
+    from flock_mav.review.analyze import ReviewOptions, review
+    from flock_mav.review.load import load_runs
+    from flock_mav.review.table import rows
+
+    reviewed = review(load_runs([flown["out"]])[0], ReviewOptions())
+    ground = [link for link in reviewed.metrics["links"] if link["path"].endswith("-ground.tlog")]
+    assert len(ground) == N
+    mavsdk = [next(s for s in link["senders"] if s["sysid"] == 245) for link in ground]
+    assert all(s["sent_elsewhere"] > 0 for s in mavsdk), mavsdk
+    assert sum(s["sent_elsewhere"] for s in mavsdk) > sum(s["lost"] for s in mavsdk)
+    speedup = load_mission(flown["out"] / "mission.toml").schedule.speedup
+    assert all(s["clock_speedup"] == speedup and s["heartbeat_gaps_over"] == 0 for s in mavsdk), mavsdk
+    text = "\n".join(" ".join(map(str, r)) for r in rows(reviewed.metrics))
+    assert "its frames on its other links" in text and "a ground station heartbeats on the wall clock" in text

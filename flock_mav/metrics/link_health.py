@@ -37,6 +37,12 @@ class SenderHealth:
     """Intervals between heartbeats longer than the gap threshold."""
     first_s: float
     last_s: float
+    sent_elsewhere: int = 0
+    """Sequence gaps that are this sender's frames on its other links (one counter across them, as
+    MAVSDK numbers every frame it sends whatever the connection): not lost; `lost` excludes them."""
+    clock_speedup: float = 1.0
+    """The sim seconds per wall second of a sender that heartbeats on the wall clock (a ground station):
+    its heartbeat period and gaps here are in sim seconds, speedup times the wall's."""
 
 
 def messages_by_type(msgid: np.ndarray, names: Mapping[int, str]) -> dict[str, int]:
@@ -81,3 +87,27 @@ def sender_health(t_s: np.ndarray, sysid: np.ndarray, compid: np.ndarray, msgid:
         out.append(SenderHealth(int(k) // 256, int(k) % 256, n, lost, dup, lost / (lost + n), len(hb), period,
                                 gmax, gat, over, float(ts[0]), float(ts[-1])))
     return out
+
+
+def shared_counter_gaps(links: list[tuple[np.ndarray, np.ndarray]]) -> list[int] | None:
+    """One sender seen on several links, as (times, sequence numbers) per link: the gaps on each link
+    that are its frames on the other links, if it numbers them with one counter (None if it does not).
+
+    Its frames on every link merged by time form one sequence when the counter is shared: the gaps
+    left there are frames lost on the way (attributed to the link of the frame after the gap);
+    a link's own gaps beyond those are frames sent elsewhere. With one counter per link, merging
+    makes more gaps than the links have apart, and None says so.
+    """
+    if len(links) < 2:
+        return None
+    own = [sequence_gaps(seq)[0] for _, seq in links]
+    t = np.concatenate([np.asarray(ts, dtype=np.float64) for ts, _ in links])
+    seq = np.concatenate([np.asarray(q, dtype=np.int64) for _, q in links])
+    which = np.concatenate([np.full(len(q), k) for k, (_, q) in enumerate(links)])
+    order = np.lexsort((which, t))
+    d = np.diff(seq[order]) % 256
+    gap = np.where((d >= 1) & (d <= 128), d - 1, 0)  # d > 128: a frame logged a little out of order
+    if int(gap.sum()) >= sum(own):
+        return None
+    genuine = np.bincount(which[order][1:], weights=gap, minlength=len(links))
+    return [max(0, o - int(g)) for o, g in zip(own, genuine, strict=True)]

@@ -238,6 +238,44 @@ def _observations(record: RunRecord) -> tuple[list[det.Observation], int]:
     return out, unmatched
 
 
+def _link_health(record: RunRecord, opts: ReviewOptions) -> list[dict[str, Any]]:
+    """Each link's health per sender: gaps that are a sender's frames on its other links (MAVSDK's one
+    sequence counter) are not loss, and a ground station's wall-clock heartbeats are judged at the speed-up."""
+    vehicles = {r + 1 for r in record.robots}
+    speedup = record.speedup if record.speedup and math.isfinite(record.speedup) else 1.0
+    links = []
+    for link in record.links:
+        signed = None if link.signed is None else int(link.signed.sum())
+        senders = link_health.sender_health(link.t_s, link.sysid, link.compid, link.msgid, link.seq,
+                                            opts.heartbeat_gap_s)
+        ground = link_health.sender_health(link.t_s, link.sysid, link.compid, link.msgid, link.seq,
+                                           opts.heartbeat_gap_s * speedup)  # wall-clock heartbeats
+        senders = [g if s.sysid not in vehicles and speedup != 1.0 else s for s, g in zip(senders, ground, strict=True)]
+        senders = [dataclasses.replace(s, clock_speedup=speedup) if s.sysid not in vehicles else s for s in senders]
+        links.append({"path": link.path, "messages": int(len(link.msgid)), "signed": signed,
+                      "by_type": link_health.messages_by_type(link.msgid, link.names), "senders": senders})
+    by_sender: dict[tuple[int, int], list[tuple[int, int]]] = {}
+    for li, out in enumerate(links):
+        for si, s in enumerate(out["senders"]):
+            by_sender.setdefault((s.sysid, s.compid), []).append((li, si))
+    for (sysid, compid), where in by_sender.items():
+        if len(where) < 2:
+            continue
+        per_link = []
+        for li, _ in where:
+            link = record.links[li]
+            mine = (link.sysid == sysid) & (link.compid == compid)
+            per_link.append((link.t_s[mine], link.seq[mine]))
+        elsewhere = link_health.shared_counter_gaps(per_link)
+        if elsewhere is None:
+            continue
+        for (li, si), e in zip(where, elsewhere, strict=True):
+            s = links[li]["senders"][si]
+            links[li]["senders"][si] = dataclasses.replace(s, sent_elsewhere=e, lost=s.lost - e,
+                                                           loss_ratio=(s.lost - e) / (s.lost - e + s.messages))
+    return links
+
+
 def _detection(record: RunRecord, opts: ReviewOptions) -> tuple[dict[str, Any] | None, dict[str, Any],
                                                                    dict[int, float | None]]:
     obs, unmatched = _observations(record)
@@ -459,13 +497,7 @@ def review(record: RunRecord, options: ReviewOptions | None = None) -> Review:
     formation_out, form_series = _formation(record, opts, _Beliefs(record), detected_at)
     agreement_out, agr_series = _agreement(record)
     moves = _moves(record)
-    links = []
-    for link in record.links:
-        signed = None if link.signed is None else int(link.signed.sum())
-        links.append({"path": link.path, "messages": int(len(link.msgid)), "signed": signed,
-                      "by_type": link_health.messages_by_type(link.msgid, link.names),
-                      "senders": link_health.sender_health(link.t_s, link.sysid, link.compid, link.msgid, link.seq,
-                                                           opts.heartbeat_gap_s)})
+    links = _link_health(record, opts)
     metrics = {
         "source": record.source, "paths": record.paths, "time_unit": record.time_unit,
         "algorithm": record.algorithm, "model": record.model, "k": record.k, "params": record.params,

@@ -40,6 +40,7 @@ def apply_mission(record: RunRecord, mission: Any) -> None:
     record.algorithm = mission.algorithm
     record.model = mission.schedule.kind
     record.k = mission.schedule.k
+    record.speedup = None if mission.schedule.lockstep else mission.schedule.speedup
     p = mission.params
     record.params = dataclasses.asdict(p) if dataclasses.is_dataclass(p) and not isinstance(p, type) else {}
     record.path = tuple(mission.leader.waypoints)

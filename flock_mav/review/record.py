@@ -128,6 +128,8 @@ class RunRecord:
     tracks: dict[int, Track]
     start_t: float = 0.0
     end_t: float = 0.0
+    speedup: float | None = None
+    """Sim seconds per wall second the run asked for (its mission's), None if unknown."""
     labels: dict[int, str] = field(default_factory=dict)
     activations: list[Activation] = field(default_factory=list)
     """Activations as the robots reported them (what each believed)."""

@@ -166,16 +166,20 @@ def rows(m: dict[str, Any]) -> list[Row]:
         out.append((s, "file", Path(link["path"]).name))
         lost = sum(x["lost"] for x in senders)
         out.append((s, "messages", f"{link['messages']} from {len(senders)} senders, {lost} lost (sequence gaps)"))
+        out.append((s, "lost per sender", ", ".join(_sender_loss(x) for x in senders)))
         if link.get("signed") is not None:
             out.append((s, "signed / unsigned", f"{link['signed']} / {link['messages'] - link['signed']}"))
         top = ", ".join(f"{k} {v}" for k, v in list(link["by_type"].items())[:4])
         out.append((s, "most frequent", top))
         hb = [x for x in senders if x["heartbeats"] >= 2]
         if hb:
-            worst = max(hb, key=lambda x: x["heartbeat_max_gap_s"])
+            worst = max(hb, key=lambda x: x["heartbeat_max_gap_s"] / x.get("clock_speedup", 1.0))
             ended = _num(worst["heartbeat_max_gap_at_s"], "s")
+            speed = worst.get("clock_speedup", 1.0)
+            wall = (f"; {_num(worst['heartbeat_max_gap_s'] / speed, 's')} of wall time at {speed:g}x: a ground "
+                    "station heartbeats on the wall clock") if speed != 1.0 else ""
             out.append((s, "longest heartbeat gap",
-                        f"{_num(worst['heartbeat_max_gap_s'], 's')} (sysid {worst['sysid']}, ended at {ended})"))
+                        f"{_num(worst['heartbeat_max_gap_s'], 's')} (sysid {worst['sysid']}, ended at {ended}{wall})"))
     sec = m.get("link_security")
     if sec:
         causes = ", ".join(f"{k} {v}" for k, v in sec["refused"].items() if v) or "none"
@@ -184,6 +188,14 @@ def rows(m: dict[str, Any]) -> list[Row]:
                     f"{sec['noise_datagrams']} datagrams, {sec['commands_denied']}, "
                     f"{sec['control_requests_refused']} requests"))
     return out
+
+
+def _sender_loss(x: dict[str, Any]) -> str:
+    """One sender's loss on a link, its frames on other links told apart (one sequence counter across them)."""
+    text = f"sysid {x['sysid']}:{x['compid']} {x['lost']} of {x['messages'] + x['lost']}"
+    if x.get("sent_elsewhere"):
+        text += f" (+{x['sent_elsewhere']} gaps that are its frames on its other links: one counter for all)"
+    return text
 
 
 def perception_source(pe: dict[str, Any]) -> str:
