@@ -14,7 +14,14 @@ from typing import Any, TextIO
 import numpy as np
 
 from flock_mav.atomic import write_json_atomic
-from flock_mav.mission.runner import METRICS_FILE, SUMMARY_FILE, RunState, StatusObserver, run_mission
+from flock_mav.mission.runner import (
+    METRICS_FILE,
+    SUMMARY_FILE,
+    RunState,
+    StatusObserver,
+    run_mission,
+    vehicle_name,
+)
 from flock_mav.mission.spec import Mission, load_mission, speedup_arg, with_overrides
 from flock_mav.signals import StopSignals
 
@@ -96,18 +103,28 @@ def evaluate(m: Mission, state: RunState, reviewed: Any | None) -> dict[str, dic
         final = form.get("max_target_error_final_m")
         ok = (formed_at is not None and formed_at <= float(c.formation_by_s or 0)
               and final is not None and final <= c.formation_within_m)
-        checks["formation"] = {"ok": ok, "value": {
+        value: dict[str, Any] = {
             "formed_at_mission_s": None if formed_at is None else round(formed_at, 2),
             "final_max_target_error_m": None if final is None else round(final, 3),
             "share_of_time_within": form.get("share_within_tolerance"),
-            "reform_after_crash": form.get("reform_after_crash")}}
+            "reform_after_crash": [{"vehicle": vehicle_name(int(r["robot"])), "robot": r["robot"],
+                                    "crash_at_mission_s": None if r.get("t_crash") is None
+                                    else round(float(r["t_crash"]) - t0, 2),
+                                    "reform_time": r.get("reform_time")}
+                                   for r in form.get("reform_after_crash") or []] or None}
+        if formed_at is not None and formed_at <= 0:
+            value["formed_note"] = (f"already within {c.formation_within_m:g} m at the handover (first within "
+                                    f"{-formed_at:.2f} s before it, during take-off)")
+        checks["formation"] = {"ok": ok, "value": value}
     detection = met.get("detection") or {}
     if c.detection_within_bound:
         per = detection.get("per_crash") or []
         ok = bool(detection.get("all_within_bound")) and len(per) == len(
             [f for f in m.faults if f.kind == "crash"]) and all(p["all_correct_detect_after"] is not None for p in per)
         checks["detection_within_bound"] = {"ok": ok, "value": [
-            {"robot": p["robot"], "all_detect_after_s": p["all_correct_detect_after"],
+            {"vehicle": vehicle_name(int(p["robot"])), "robot": p["robot"],
+             "crash_at_mission_s": None if p.get("t_crash") is None else round(float(p["t_crash"]) - t0, 2),
+             "all_detect_after_s": p["all_correct_detect_after"],
              "worst_activations": p["worst_activations"]} for p in per] or "no crash observed"}
     if c.no_false_suspicions:
         n = detection.get("mistakes_total")
@@ -233,7 +250,7 @@ def format_summary(doc: dict[str, Any]) -> str:
 
 def _when(exit_record: dict[str, Any]) -> str:
     t = exit_record.get("mission_t_s")
-    return "before the handover" if t is None else f"at t={t} s"
+    return "before the handover" if t is None else f"at mission t={t} s"
 
 
 def _value_text(v: Any) -> str:

@@ -33,6 +33,7 @@ from flock_mav.mission.processes import Child, Supervisor
 from flock_mav.mission.security import CONTROL_TOKEN_FILE, SIGNING_KEY_FILE, RunSecrets, make_secrets
 from flock_mav.mission.spec import Fault, Mission, agent_look_intervals_s, load_mission, with_overrides
 from flock_mav.mission.world import obstacles_latlon, path_latlon, world_document, write_toml
+from flock_mav.protocol.identity import sysid
 from flock_mav.schedule.rate_bound import CLOCK_TOLERANCE_S
 from flock_mav.signals import StopSignals
 from sim_vehicle.config import SimConfig
@@ -377,7 +378,8 @@ class MissionRunner:
             t0 = float((await self._ask("status"))["t_s"])
             self.state.handover_t_s = t0
             self._t = 0.0
-            self.progress(f"handover to the agents at sim t={t0:.1f} s; mission runs {self.m.duration_s:g} s")
+            self.progress(f"handover to the agents at sim t={t0:.1f} s = mission t=0 (every time below is mission "
+                          f"time unless it says sim t); mission runs {self.m.duration_s:g} s")
             pending = sorted(await self._schedule_faults(t0), key=lambda f: f.at_s)
             next_line = 0.0
             while True:
@@ -507,17 +509,30 @@ def _compact(status: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+def vehicle_name(index: int) -> str:
+    """A vehicle as users see it: its MAVLink system id first (what MAVProxy, QGroundControl and MAVSDK
+    show), then the 0-based index mission files use."""
+    return f"sysid {sysid(index)} (index {index})"
+
+
+def vehicle_list(indexes: list[int]) -> str:
+    """Several vehicles, or '-' for none."""
+    return ", ".join(vehicle_name(i) for i in indexes) or "-"
+
+
 def _progress_line(status: dict[str, Any], t: float, m: Mission, beliefs: dict[int, dict[str, Any]]) -> str:
     crashed = [v["index"] for v in status["vehicles"] if v["crashed"]]
     live = {v["index"] for v in status["vehicles"] if not v["crashed"]}
     leaders = sorted(i for i, b in beliefs.items() if i in live and b.get("is_leader"))
     suspected = [b["suspected"] for i, b in beliefs.items() if i in live and b.get("suspected") is not None]
     shape = live_figures.formation_figure(m, status, leaders[0] if len(leaders) == 1 else None)
-    return (f"  t={t:7.1f}/{m.duration_s:g} s  x{status.get('realtime_factor', 0):.1f}  "
+    return (f"  mission t={t:7.1f}/{m.duration_s:g} s (sim t={float(status.get('t_s', 0.0)):.1f} s)  "
+            f"x{status.get('realtime_factor', 0):.1f}  "
             f"activations {status.get('activations', 0)}  collisions {status.get('collisions', 0)}  "
             + (f"{shape}  " if shape else "")
-            + f"crashed {crashed or '-'}  suspected {min(suspected, default=0)}..{max(suspected, default=0)}  "
-            f"leader {leaders or '-'}")
+            + f"crashed {vehicle_list(crashed)}  "
+            f"suspected by each agent {min(suspected, default=0)}..{max(suspected, default=0)} vehicles  "
+            f"leader {vehicle_list(leaders)}")
 
 
 def _tail(path: Path, lines: int = 5) -> str:

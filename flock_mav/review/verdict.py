@@ -53,10 +53,15 @@ _UNITS = {"_s": "s", "_m": "m", "_mps": "m/s"}
 """Name suffixes that carry a unit (the project's naming rule): shown after the value instead."""
 
 
+def _who(r: dict[str, Any]) -> Any:
+    """The crashed vehicle as the summary names it ("sysid 3 (index 2)"; older summaries: the index)."""
+    return r.get("vehicle", r.get("robot"))
+
+
 def _field_text(key: str, v: Any) -> str:
     if key == "reform_after_crash" and isinstance(v, list):
-        return "; ".join(f"re-formed {value_text(r.get('reform_time'))} s after the crash of {r.get('robot')}"
-                         if r.get("reform_time") is not None else f"not re-formed after the crash of {r.get('robot')}"
+        return "; ".join(f"re-formed {value_text(r.get('reform_time'))} s after the crash of {_who(r)}"
+                         if r.get("reform_time") is not None else f"not re-formed after the crash of {_who(r)}"
                          for r in v if isinstance(r, dict))
     for suffix, unit in _UNITS.items():
         if key.endswith(suffix) and isinstance(v, int | float) and not isinstance(v, bool):
