@@ -172,3 +172,24 @@ def test_review_link_health_per_sender_with_the_shared_counter_and_the_speedup(f
     assert all(s["clock_speedup"] == speedup and s["heartbeat_gaps_over"] == 0 for s in mavsdk), mavsdk
     text = "\n".join(" ".join(map(str, r)) for r in rows(reviewed.metrics))
     assert "its frames on its other links" in text and "a ground station heartbeats on the wall clock" in text
+
+
+def test_times_are_mission_times_and_vehicles_sysids(flown):
+    """Progress and review say which clock a time is on (mission time, 0 at the handover) and name vehicles
+    by system id (they said "t=", "robots 0 and 1" and counted from the simulator's start)."""
+    import json
+
+    from flock_mav.review.analyze import review
+    from flock_mav.review.load import load_runs
+    from flock_mav.review.table import rows
+
+    out = flown["output"]
+    assert "= mission t=0" in out and re.search(r"mission t=\s+[\d.]+/4 s \(sim t=[\d.]+ s\)", out), out
+    assert "suspected by each agent 0..0 vehicles" in out
+    summary = json.loads((flown["out"] / "summary.json").read_text())
+    record = load_runs([flown["out"]])[0]
+    assert record.handover_t == pytest.approx(summary["handover_t_s"] + record.sim_epoch_s)
+    table = {(s, k): v for s, k, v in rows(review(record).metrics)}
+    assert table[("run", "times")].startswith("mission time: 0 at the handover")
+    sep = table[("safety", "min separation")]
+    assert re.search(r"at mission t = -?[\d.]+ s, vehicles sysid \d \(index \d\) and sysid \d \(index \d\)", sep), sep

@@ -55,14 +55,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "run folder is refused")
 
 
-def review_run(out_dir: Path, m: Mission) -> Any:
-    """Review the run folder with `flock-mav review`'s own code (the same metrics as every review)."""
+def review_run(out_dir: Path, m: Mission, handover_t_s: float | None = None) -> Any:
+    """Review the run folder with `flock-mav review`'s own code (the same metrics as every review);
+    `handover_t_s` (sim time) makes its times mission times."""
     from flock_mav.review.analyze import ReviewOptions, review
-    from flock_mav.review.load import load_runs
+    from flock_mav.review.load import load_runs, set_handover
 
     tol = m.criteria.formation_within_m
     opts = ReviewOptions(eps_r_m=tol) if tol is not None else ReviewOptions()
-    return review(load_runs([out_dir])[0], opts)
+    record = load_runs([out_dir])[0]
+    set_handover(record, handover_t_s)
+    return review(record, opts)
 
 
 def evaluate(m: Mission, state: RunState, reviewed: Any | None) -> dict[str, dict[str, Any]]:
@@ -298,7 +301,7 @@ def finish(mission: Mission, state: RunState, signals: StopSignals | None = None
             progress("stopped; reviewing the logs for the summary ...")
         t0 = time.monotonic()
         try:
-            reviewed = review_run(Path(state.out_dir), mission)
+            reviewed = review_run(Path(state.out_dir), mission, state.handover_t_s)
         except Exception as exc:  # the flight happened; a review failure is reported, not fatal
             state.error = state.error or f"review failed: {type(exc).__name__}: {exc}"
         state.review_s = round(time.monotonic() - t0, 3)

@@ -502,7 +502,7 @@ def review(record: RunRecord, options: ReviewOptions | None = None) -> Review:
         "source": record.source, "paths": record.paths, "time_unit": record.time_unit,
         "algorithm": record.algorithm, "model": record.model, "k": record.k, "params": record.params,
         "robots": len(record.robots), "start_t": record.start_t, "end_t": record.end_t,
-        "duration": record.end_t - record.start_t,
+        "duration": record.end_t - record.start_t, "handover_t": record.handover_t,
         "crashes": record.crashes, "corruptions": record.corruptions,
         "logs": record.notes,
         "remarks": record.remarks,

@@ -80,9 +80,17 @@ def _from_folder(folder: Path) -> RunRecord:
             loaded = json.loads(summary.read_text(encoding="utf-8"))
             if isinstance(loaded, dict):
                 record.summary = {**(record.summary or {}), "run_summary": loaded}
+                set_handover(record, loaded.get("handover_t_s"))
         except json.JSONDecodeError:
             record.remarks.append(f"{summary}: not valid JSON, ignored")
     return record
+
+
+def set_handover(record: RunRecord, handover_sim_s: Any) -> None:
+    """Set the record time of the mission's handover from the simulator's clock at it (summary.json's
+    handover_t_s): review then shows mission time (0 at the handover), as the summary does."""
+    if isinstance(handover_sim_s, int | float) and not isinstance(handover_sim_s, bool):
+        record.handover_t = float(handover_sim_s) + (record.sim_epoch_s or 0.0)
 
 
 def load_runs(paths: Sequence[str | Path], separate: bool = False) -> list[RunRecord]:

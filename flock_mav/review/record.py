@@ -160,6 +160,8 @@ class RunRecord:
     """The record time at which the simulator's clock (time_boot_ms, agents' sim_time_ms) read zero."""
     t0_us: int | None = None
     """The tlog stamp of record time zero."""
+    handover_t: float | None = None
+    """Record time of a mission's handover (mission time 0: every vehicle at altitude), when known."""
     agent_looks: list[Any] = field(default_factory=list)
     """Telemetry perception: every agent's `look` records (flock_mav.metrics.perception.LookRecord)."""
     agent_activations: dict[int, int] = field(default_factory=dict)

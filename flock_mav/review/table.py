@@ -27,13 +27,31 @@ def _t(m: dict[str, Any]) -> str:
     return "s" if m.get("time_unit") == "s" else ""
 
 
+_BASE: dict[str, float | None] = {"handover": None}
+"""The record time of the handover of the run whose rows are being made (None: unknown)."""
+
+
 def _at(v: Any, tu: str) -> str:
-    return "t = -" if v is None else f"t = {_num(v, tu)}"
+    """A time, labelled with its base: mission time (0 at the handover) when the run has one, else log time."""
+    h = _BASE["handover"]
+    if v is None:
+        return "t = -"
+    if h is None:
+        return f"log t = {_num(v, tu)}"
+    return f"mission t = {_num(round(v - h, 3), tu)}"
+
+
+def _who(r: Any) -> str:
+    """A vehicle of a MAVLink run as users see it: its system id, then its 0-based index."""
+    return f"sysid {r + 1} (index {r})" if isinstance(r, int) else str(r)
 
 
 def rows(m: dict[str, Any]) -> list[Row]:
     """The table rows of one run's metrics."""
     tu = _t(m)
+    _BASE["handover"] = m.get("handover_t") if tu == "s" else None
+    mav = tu == "s"
+    name_of = _who if mav else str
     out: list[Row] = []
     run = "run"
     out.append((run, "source", f"{m['source']}: {', '.join(Path(p).name for p in m['paths'])}"))
@@ -43,7 +61,12 @@ def rows(m: dict[str, Any]) -> list[Row]:
     if m.get("perception"):
         out.append((run, "perception", perception_source(m["perception"])))
     out.append((run, "duration", _num(m["duration"], tu or "engine time units")))
-    crashes = ", ".join(f"{c['robot']}@{c['t']:.4g}" for c in m["crashes"]) or "none"
+    if mav:
+        base = ("mission time: 0 at the handover, log t " + _num(m["handover_t"], "s")
+                if m.get("handover_t") is not None else "log time: 0 at the first record (no handover known)")
+        out.append((run, "times", base))
+    crashes = ", ".join(f"{name_of(c['robot'])} at {_at(c['t'], tu)}" if mav else f"{c['robot']}@{c['t']:.4g}"
+                        for c in m["crashes"]) or "none"
     out.append((run, "crashes", crashes))
     for c in m.get("corruptions", []):
         who = ", ".join(str(r) for r in c["robots"]) or "all"
@@ -68,17 +91,27 @@ def rows(m: dict[str, Any]) -> list[Row]:
             out.append((s, "largest target error, final", _num(f["max_target_error_final_m"], "m")))
         if f.get("criterion"):
             out.append((s, "tolerance", f["criterion"]))
-            out.append((s, "time to form", _num(f.get("time_to_form"), tu)))
-            out.append((s, "formed for good from", _num(f.get("formed_from"), tu)))
+            ttf = f.get("time_to_form")
+            if mav and ttf is not None:
+                formed = _at(m["start_t"] + ttf, tu)
+                if m.get("handover_t") is not None and m["start_t"] + ttf <= m["handover_t"]:
+                    formed += " (already within tolerance at the handover: formed during take-off)"
+                out.append((s, "formed at", formed))
+                good = f.get("formed_from")
+                out.append((s, "formed for good from", "-" if good is None else _at(m["start_t"] + good, tu)))
+            else:
+                out.append((s, "time to form", _num(ttf, tu)))
+                out.append((s, "formed for good from", _num(f.get("formed_from"), tu)))
             out.append((s, "share of time within tolerance", _num(f.get("share_within_tolerance"))))
             for r in f.get("reform_after_crash", []):
-                out.append((s, f"re-formed after crash of {r['robot']}", _num(r["reform_time"], tu)))
+                out.append((s, f"re-formed after crash of {name_of(r['robot'])}", _num(r["reform_time"], tu)))
     sf = m.get("safety") or {}
     s = "safety"
     ms = sf.get("min_separation")
     if ms:
-        out.append((s, "min separation", f"{_num(ms['distance_m'], 'm')} at {_at(ms['t'], tu)}, robots "
-                                         f"{ms['robots'][0]} and {ms['robots'][1]}"))
+        out.append((s, "min separation", f"{_num(ms['distance_m'], 'm')} at {_at(ms['t'], tu)}, "
+                                         f"{'vehicles' if mav else 'robots'} {name_of(ms['robots'][0])} and "
+                                         f"{name_of(ms['robots'][1])}"))
     mc = sf.get("min_obstacle_clearance")
     if mc:
         out.append((s, "min obstacle clearance", f"{_num(mc['distance_m'], 'm')} at {_at(mc['t'], tu)}, robot "
@@ -103,7 +136,7 @@ def rows(m: dict[str, Any]) -> list[Row]:
         for c in d["per_crash"]:
             und = f", never by {c['undetected_by']}" if c["undetected_by"] else ""
             after = _num(c["all_correct_detect_after"], tu)
-            out.append((s, f"crash of {c['robot']}",
+            out.append((s, f"crash of {name_of(c['robot'])}",
                         f"all correct detect after {after}, worst {_num(c['worst_activations'])} Looks{und}"))
         out.append((s, "every detection within bound", _num(d["all_within_bound"])))
         q = d["qos"]
@@ -112,8 +145,9 @@ def rows(m: dict[str, Any]) -> list[Row]:
                                            f" mean T_M {_num(q['mean_mistake_duration'], tu)})"))
         out.append((s, "query accuracy P_A", _num(q["query_accuracy"], digits=6)))
         ag = d["agreement"]
-        out.append((s, "suspected sets agree from", _num(ag["agreed_from"], tu)))
-        out.append((s, "...and are exactly the crashed from", _num(ag["accurate_from"], tu)))
+        when = (lambda v: "-" if v is None else _at(v, tu)) if mav else (lambda v: _num(v, tu))
+        out.append((s, "suspected sets agree from", when(ag["agreed_from"])))
+        out.append((s, "...and are exactly the crashed from", when(ag["accurate_from"])))
     a = m.get("agreement")
     if a:
         s = "agreement"
@@ -174,7 +208,7 @@ def rows(m: dict[str, Any]) -> list[Row]:
         hb = [x for x in senders if x["heartbeats"] >= 2]
         if hb:
             worst = max(hb, key=lambda x: x["heartbeat_max_gap_s"] / x.get("clock_speedup", 1.0))
-            ended = _num(worst["heartbeat_max_gap_at_s"], "s")
+            ended = _at(worst["heartbeat_max_gap_at_s"], "s")
             speed = worst.get("clock_speedup", 1.0)
             wall = (f"; {_num(worst['heartbeat_max_gap_s'] / speed, 's')} of wall time at {speed:g}x: a ground "
                     "station heartbeats on the wall clock") if speed != 1.0 else ""
