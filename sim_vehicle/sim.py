@@ -499,6 +499,8 @@ class Simulation:
             "log_errors": [w.error for w in self._all_writers() if w.error],
             "link_security": self.security_totals(),
             "control_refused": self.control.refused if self.control is not None else 0,
+            "outs": [{"host": o.address[0], "port": o.address[1], "sent": o.sent, "dropped": o.dropped,
+                      "strangers": o.strangers} for o in self._outs],
             "vehicles": vehicles,
         }
 

@@ -117,7 +117,9 @@ def test_a_stranger_cannot_use_the_out(tmp_path):
                                                                  0, 0, 0, 0, 0))
             stranger.sendto(guided, ("127.0.0.1", out_port))
             time.sleep(0.5)
-            assert sim.control("status")["vehicles"][0]["mode"] == "STABILIZE"  # dropped
+            status = sim.control("status")
+            assert status["vehicles"][0]["mode"] == "STABILIZE"  # dropped
+            assert status["outs"][0]["strangers"] == 1 and status["outs"][0]["sent"] > 0
             conn.write(guided)  # the same frame from the station's address
             deadline = time.monotonic() + 3
             while sim.control("status")["vehicles"][0]["mode"] != "GUIDED" and time.monotonic() < deadline:

@@ -24,7 +24,7 @@ def attach_lines(ready: dict[str, Any], out_dir: Path) -> list[str]:
     outs = ready.get("outs") or []
     if outs:
         lines += [f"ground station: every vehicle streamed to udp {o['host']}:{o['port']} (e.g. `mavproxy.py "
-                  f"--master udpin:0.0.0.0:{o['port']}`, or QGroundControl on {GCS_PORT}); commands are taken "
+                  f"--master udpin:0.0.0.0:{o['port']}`; QGroundControl listens on {GCS_PORT}); commands are taken "
                   f"only from sysid {MAVSDK_GCS_SYSID} (SYSID_ENFORCE; others get DENIED)" for o in outs]
     else:
         lines.append(f"ground station: none attached; to watch the swarm, run with --gcs udp:127.0.0.1:{GCS_PORT} "
