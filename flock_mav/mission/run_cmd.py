@@ -20,6 +20,7 @@ from flock_mav.mission.runner import (
     RunState,
     StatusObserver,
     run_mission,
+    vehicle_list,
     vehicle_name,
 )
 from flock_mav.mission.spec import Mission, load_mission, speedup_arg, with_overrides
@@ -86,7 +87,10 @@ def evaluate(m: Mission, state: RunState, reviewed: Any | None) -> dict[str, dic
     checks["agents_ran"] = {"ok": not dead, "value": "every agent ran to the end" if not dead else
                             f"died unexpectedly: {', '.join(dead)}"}
     met = reviewed.metrics if reviewed is not None else {}
-    t0 = state.handover_t_s or 0.0
+    # the handover in review's record time (its 0 is the first log record, the simulator's clock reads
+    # zero at sim_epoch_s): mission time = record time - t0
+    epoch = getattr(getattr(reviewed, "record", None), "sim_epoch_s", None) or 0.0
+    t0 = (state.handover_t_s or 0.0) + epoch
     if c.no_collisions:
         sim_n = int(last.get("collisions") or 0)
         log_n = int(((met.get("safety") or {}).get("reported_collisions_total")) or 0)
@@ -247,7 +251,7 @@ def format_summary(doc: dict[str, Any]) -> str:
         lines.append(f"  {'pass' if c['ok'] else 'FAIL'}  {name:<28} {_value_text(c['value'])}")
     lines.extend(f"  {'':4}  {k:<28} {_value_text(v)}" for k, v in doc["figures"].items() if v is not None)
     lines.extend(f"  note  {e['process']} exited with code {e['returncode']} {_when(e)}" for e in doc["process_exits"])
-    lines.append(f"  landed {doc['landed']}")
+    lines.append(f"  landed {_landed_text(doc['landed'])}")
     return "\n".join(lines)
 
 
@@ -264,6 +268,13 @@ def _value_text(v: Any) -> str:
     if isinstance(v, list):
         return "; ".join(_value_text(x) for x in v)
     return str(v)
+
+
+def _landed_text(landed: Any) -> str:
+    """The vehicles LAND brought down, as users see them (sysid first); '-' for none."""
+    if not isinstance(landed, list):
+        return str(landed)
+    return vehicle_list([int(i) for i in landed])
 
 
 def print_summary(doc: dict[str, Any], stream: TextIO | None = None) -> None:
@@ -287,7 +298,7 @@ def print_summary(doc: dict[str, Any], stream: TextIO | None = None) -> None:
             table.add_row("", k, _value_text(v))
     for e in doc["process_exits"]:
         table.add_row("[yellow]note[/]", e["process"], f"exited with code {e['returncode']} {_when(e)}")
-    table.add_row("", "landed", str(doc["landed"]))
+    table.add_row("", "landed", _landed_text(doc["landed"]))
     Console(file=stream).print(table)
 
 
