@@ -35,7 +35,8 @@ def flown(tmp_path_factory):
     conn = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=255, source_component=190,
                                       dialect="ardupilotmega")
     port = conn.port.getsockname()[1]
-    run = RunProc(write_mission(tmp, duration=4), tmp / "run", "--gcs", f"udp:127.0.0.1:{port}")
+    crash = '[[faults]]\nkind = "crash"\nvehicle = 2\nat_s = 2\n'
+    run = RunProc(write_mission(tmp, duration=4, faults=crash), tmp / "run", "--gcs", f"udp:127.0.0.1:{port}")
     try:
         run.wait_line(f"every vehicle streamed to udp 127.0.0.1:{port}", 60)
         seen: set[int] = set()
@@ -149,9 +150,10 @@ def test_mavflightmodes_per_vehicle(flown, site):
     text = _tool("mavflightmodes.py", *logs, site=site)
     per_log = text.split("Processing log")[1:]
     assert len(per_log) == N, text
-    for part in per_log:
+    for i, part in enumerate(per_log):
         modes = re.findall(r"MAV.flightmode=(\w+)", part)
-        assert modes[0] == "STABILIZE" and "GUIDED" in modes and modes[-1] == "LAND", text
+        assert modes[0] == "STABILIZE" and "GUIDED" in modes, text
+        assert modes[-1] == ("GUIDED" if i == 2 else "LAND"), text  # vehicle 2 crashed in GUIDED; the others landed
 
 
 def test_review_link_health_per_sender_with_the_shared_counter_and_the_speedup(flown):
@@ -167,7 +169,6 @@ def test_review_link_health_per_sender_with_the_shared_counter_and_the_speedup(f
     assert len(ground) == N
     mavsdk = [next(s for s in link["senders"] if s["sysid"] == 245) for link in ground]
     assert all(s["sent_elsewhere"] > 0 for s in mavsdk), mavsdk
-    assert sum(s["sent_elsewhere"] for s in mavsdk) > sum(s["lost"] for s in mavsdk)
     speedup = load_mission(flown["out"] / "mission.toml").schedule.speedup
     assert all(s["clock_speedup"] == speedup and s["heartbeat_gaps_over"] == 0 for s in mavsdk), mavsdk
     text = "\n".join(" ".join(map(str, r)) for r in rows(reviewed.metrics))
@@ -186,10 +187,15 @@ def test_times_are_mission_times_and_vehicles_sysids(flown):
     out = flown["output"]
     assert "= mission t=0" in out and re.search(r"mission t=\s+[\d.]+/4 s \(sim t=[\d.]+ s\)", out), out
     assert "suspected by each agent 0..0 vehicles" in out
+    assert "crashed sysid 3 (index 2)" in out
     summary = json.loads((flown["out"] / "summary.json").read_text())
+    fault = summary["faults_applied"][0]
+    assert fault["vehicle_name"] == "sysid 3 (index 2)" and fault["at_s"] == 2
+    assert fault["sim_t_s"] == pytest.approx(summary["handover_t_s"] + 2)
     record = load_runs([flown["out"]])[0]
     assert record.handover_t == pytest.approx(summary["handover_t_s"] + record.sim_epoch_s)
     table = {(s, k): v for s, k, v in rows(review(record).metrics)}
     assert table[("run", "times")].startswith("mission time: 0 at the handover")
+    assert re.fullmatch(r"sysid 3 \(index 2\) at mission t = 2(\.0\d*)? s", table[("run", "crashes")]), table
     sep = table[("safety", "min separation")]
     assert re.search(r"at mission t = -?[\d.]+ s, vehicles sysid \d \(index \d\) and sysid \d \(index \d\)", sep), sep

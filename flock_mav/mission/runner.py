@@ -160,11 +160,19 @@ def _flying_pid(marker: Path) -> int | None:
 
 @dataclass
 class RunState:
-    """What the runner learns while the mission flies (it goes into summary.json)."""
+    """What the runner learns while the mission flies (it goes into summary.json).
+
+    Time bases: `*_mission_s`, `at_s` and `mission_t_s` are mission time (0 at the handover);
+    `handover_t_s`, `end_t_s`, `sim_t_s`, `applied_sim_t_s` and the statuses' `t_s` are simulator
+    time (0 at its start); `wall_s` and `review_s` are wall seconds. Vehicles are 0-based indexes
+    (`vehicle`, `landed`), named for users as "sysid N (index i)" (`vehicle_name`).
+    """
 
     out_dir: Path
     handover_t_s: float | None = None
+    """Simulator time of the handover (mission time 0)."""
     end_t_s: float | None = None
+    """Simulator time when the survivors had landed."""
     statuses: list[dict[str, Any]] = field(default_factory=list)
     faults_applied: list[dict[str, Any]] = field(default_factory=list)
     process_exits: list[dict[str, Any]] = field(default_factory=list)
@@ -323,8 +331,10 @@ class MissionRunner:
                     await self._ask("agent_fault", vehicle=i, kind="memory_corruption", variant=int(f.case or 0),
                                     start_s=at, end_s=t0 + float(f.end_s or f.at_s), seed=self.m.schedule.seed + i,
                                     at_s=at)
-            self.state.faults_applied.append({"kind": f.kind, "vehicle": f.vehicle, "at_s": f.at_s,
-                                              "sim_t_s": at, "by": "simulator" if f not in mine else "runner"})
+            self.state.faults_applied.append({
+                "kind": f.kind, "vehicle": f.vehicle, "at_s": f.at_s, "sim_t_s": at,
+                **({"vehicle_name": vehicle_name(int(f.vehicle))} if isinstance(f.vehicle, int) else {}),
+                "by": "simulator" if f not in mine else "runner"})
         return mine
 
     def _leader(self, status: dict[str, Any]) -> int | None:
@@ -347,7 +357,8 @@ class MissionRunner:
         for rec in self.state.faults_applied:
             if rec["kind"] == f.kind and rec["at_s"] == f.at_s and rec["vehicle"] == f.vehicle:
                 rec["resolved_vehicle"] = target
-                rec["applied_t_s"] = status["t_s"]
+                rec["vehicle_name"] = vehicle_name(target)
+                rec["applied_sim_t_s"] = status["t_s"]  # sim time; its mission time is at_s
 
     # -- the flight --------------------------------------------------------------------------------
     async def fly(self) -> RunState:
