@@ -205,7 +205,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         shown = info["vehicles"][:8]
         for v in shown:
             print(
-                f"vehicle {v['index']}: sysid {v['sysid']}, ground udp {info['bind']}:{v['ground_port']}, "
+                f"sysid {v['sysid']} (index {v['index']}): ground udp {info['bind']}:{v['ground_port']}, "
                 f"companion udp {info['bind']}:{v['companion_port']}"
             )
         if len(info["vehicles"]) > len(shown):
