@@ -27,18 +27,16 @@ def _t(m: dict[str, Any]) -> str:
     return "s" if m.get("time_unit") == "s" else ""
 
 
-_BASE: dict[str, float | None] = {"handover": None}
-"""The record time of the handover of the run whose rows are being made (None: unknown)."""
-
-
-def _at(v: Any, tu: str) -> str:
-    """A time, labelled with its base: mission time (0 at the handover) when the run has one, else log time."""
-    h = _BASE["handover"]
+def _at(v: Any, tu: str, handover: float | None = None) -> str:
+    """A time, labelled with its base: mission time (0 at `handover`) when the run has one, else log time
+    (engine traces: their own time)."""
     if v is None:
         return "t = -"
-    if h is None:
+    if tu != "s":
+        return f"t = {_num(v, tu)}"
+    if handover is None:
         return f"log t = {_num(v, tu)}"
-    return f"mission t = {_num(round(v - h, 3), tu)}"
+    return f"mission t = {_num(round(v - handover, 3), tu)}"
 
 
 def _who(r: Any) -> str:
@@ -49,7 +47,7 @@ def _who(r: Any) -> str:
 def rows(m: dict[str, Any]) -> list[Row]:
     """The table rows of one run's metrics."""
     tu = _t(m)
-    _BASE["handover"] = m.get("handover_t") if tu == "s" else None
+    base: float | None = m.get("handover_t") if tu == "s" else None
     mav = tu == "s"
     name_of = _who if mav else str
     out: list[Row] = []
@@ -62,10 +60,10 @@ def rows(m: dict[str, Any]) -> list[Row]:
         out.append((run, "perception", perception_source(m["perception"])))
     out.append((run, "duration", _num(m["duration"], tu or "engine time units")))
     if mav:
-        base = ("mission time: 0 at the handover, log t " + _num(m["handover_t"], "s")
+        times = ("mission time: 0 at the handover, log t " + _num(m["handover_t"], "s")
                 if m.get("handover_t") is not None else "log time: 0 at the first record (no handover known)")
-        out.append((run, "times", base))
-    crashes = ", ".join(f"{name_of(c['robot'])} at {_at(c['t'], tu)}" if mav else f"{c['robot']}@{c['t']:.4g}"
+        out.append((run, "times", times))
+    crashes = ", ".join(f"{name_of(c['robot'])} at {_at(c['t'], tu, base)}" if mav else f"{c['robot']}@{c['t']:.4g}"
                         for c in m["crashes"]) or "none"
     out.append((run, "crashes", crashes))
     for c in m.get("corruptions", []):
@@ -93,12 +91,12 @@ def rows(m: dict[str, Any]) -> list[Row]:
             out.append((s, "tolerance", f["criterion"]))
             ttf = f.get("time_to_form")
             if mav and ttf is not None:
-                formed = _at(m["start_t"] + ttf, tu)
+                formed = _at(m["start_t"] + ttf, tu, base)
                 if m.get("handover_t") is not None and m["start_t"] + ttf <= m["handover_t"]:
                     formed += " (already within tolerance at the handover: formed during take-off)"
                 out.append((s, "formed at", formed))
                 good = f.get("formed_from")
-                out.append((s, "formed for good from", "-" if good is None else _at(m["start_t"] + good, tu)))
+                out.append((s, "formed for good from", "-" if good is None else _at(m["start_t"] + good, tu, base)))
             else:
                 out.append((s, "time to form", _num(ttf, tu)))
                 out.append((s, "formed for good from", _num(f.get("formed_from"), tu)))
@@ -109,12 +107,12 @@ def rows(m: dict[str, Any]) -> list[Row]:
     s = "safety"
     ms = sf.get("min_separation")
     if ms:
-        out.append((s, "min separation", f"{_num(ms['distance_m'], 'm')} at {_at(ms['t'], tu)}, "
+        out.append((s, "min separation", f"{_num(ms['distance_m'], 'm')} at {_at(ms['t'], tu, base)}, "
                                          f"{'vehicles' if mav else 'robots'} {name_of(ms['robots'][0])} and "
                                          f"{name_of(ms['robots'][1])}"))
     mc = sf.get("min_obstacle_clearance")
     if mc:
-        out.append((s, "min obstacle clearance", f"{_num(mc['distance_m'], 'm')} at {_at(mc['t'], tu)}, robot "
+        out.append((s, "min obstacle clearance", f"{_num(mc['distance_m'], 'm')} at {_at(mc['t'], tu, base)}, robot "
                                                  f"{mc['robot']}, obstacle {mc['obstacle']}"))
     if "robot_contacts" in sf:
         out.append((s, f"contacts (<= {sf['contact_threshold_m']:g} m)",
@@ -124,9 +122,9 @@ def rows(m: dict[str, Any]) -> list[Row]:
         other = c["other"] if c.get("other") is not None else f"obstacle {c['obstacle']}"
         who = f"{c['robot']} and {other}"
         extra = f", impulse {_num(c['impulse'])} N s" if c.get("impulse") is not None else ""
-        out.append((s, f"  collision {_at(c['t'], tu)}", f"{who}{extra}"))
+        out.append((s, f"  collision {_at(c['t'], tu, base)}", f"{who}{extra}"))
     for c in sf.get("robot_contact_events", [])[:3]:
-        out.append((s, f"  contact {_at(c['t_start'], tu)}", f"robots {c['a']} and {c['b']}, "
+        out.append((s, f"  contact {_at(c['t_start'], tu, base)}", f"robots {c['a']} and {c['b']}, "
                                                              f"{_num(c['min_distance_m'], 'm')}"))
     d = m.get("detection")
     if d:
@@ -145,7 +143,7 @@ def rows(m: dict[str, Any]) -> list[Row]:
                                            f" mean T_M {_num(q['mean_mistake_duration'], tu)})"))
         out.append((s, "query accuracy P_A", _num(q["query_accuracy"], digits=6)))
         ag = d["agreement"]
-        when = (lambda v: "-" if v is None else _at(v, tu)) if mav else (lambda v: _num(v, tu))
+        when = (lambda v: "-" if v is None else _at(v, tu, base)) if mav else (lambda v: _num(v, tu))
         out.append((s, "suspected sets agree from", when(ag["agreed_from"])))
         out.append((s, "...and are exactly the crashed from", when(ag["accurate_from"])))
     a = m.get("agreement")
@@ -208,7 +206,7 @@ def rows(m: dict[str, Any]) -> list[Row]:
         hb = [x for x in senders if x["heartbeats"] >= 2]
         if hb:
             worst = max(hb, key=lambda x: x["heartbeat_max_gap_s"] / x.get("clock_speedup", 1.0))
-            ended = _at(worst["heartbeat_max_gap_at_s"], "s")
+            ended = _at(worst["heartbeat_max_gap_at_s"], "s", base)
             speed = worst.get("clock_speedup", 1.0)
             wall = (f"; {_num(worst['heartbeat_max_gap_s'] / speed, 's')} of wall time at {speed:g}x: a ground "
                     "station heartbeats on the wall clock") if speed != 1.0 else ""
