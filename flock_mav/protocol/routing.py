@@ -6,7 +6,6 @@ whose message has none (HEARTBEAT, telemetry) is for every system. Sans-IO: byte
 
 from __future__ import annotations
 
-import struct
 from functools import cache
 
 from flock_mav.protocol import codec
@@ -23,14 +22,7 @@ def target_offset(msg_id: int) -> int | None:
     cls = mavlink.mavlink_map.get(msg_id)
     if cls is None or "target_system" not in cls.ordered_fieldnames:
         return None
-    offset = 0
-    fmt = cls.unpacker.format.lstrip("<")
-    tokens = codec._TOKEN.findall(fmt)
-    for name, (count, code) in zip(cls.ordered_fieldnames, tokens, strict=True):
-        if name == "target_system":
-            return offset
-        offset += struct.calcsize("<" + (count or "1") + code)
-    return None  # pragma: no cover - the name was in the list
+    return int(codec.spec(cls.msgname).dtype.fields["target_system"][1])  # the wire layout's offset
 
 
 def target_system(frame: bytes) -> int:
