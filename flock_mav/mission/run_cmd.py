@@ -14,12 +14,29 @@ from typing import Any, TextIO
 import numpy as np
 
 from flock_mav.atomic import write_json_atomic
-from flock_mav.mission.runner import METRICS_FILE, SUMMARY_FILE, RunState, StatusObserver, run_mission
+from flock_mav.mission.runner import (
+    METRICS_FILE,
+    SUMMARY_FILE,
+    RunState,
+    StatusObserver,
+    run_mission,
+    vehicle_list,
+    vehicle_name,
+)
 from flock_mav.mission.spec import Mission, load_mission, speedup_arg, with_overrides
 from flock_mav.signals import StopSignals
 
 NOT_FLOWN = "nothing flew"
 """The value of every criterion of a run that ended before the handover."""
+
+
+def _gcs_address(text: str) -> tuple[str, int]:
+    from sim_vehicle.gcs_out import parse_out
+
+    try:
+        return parse_out(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -30,19 +47,26 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--live", action="store_true",
                    help="serve a live view of the flight on 127.0.0.1 (a free port; the printed URL carries its "
                         "token)")
+    p.add_argument("--gcs", action="append", type=_gcs_address, default=[], metavar="udp:HOST:PORT",
+                   help="also stream every vehicle (each its own sysid) to a ground station listening there, e.g. "
+                        "udp:127.0.0.1:14550 for QGroundControl or `mavproxy.py --master udpin:0.0.0.0:14550` "
+                        "(repeatable; unsigned, pinned to that address; docs/security.md)")
     p.add_argument("--overwrite", action="store_true",
                    help="replace the previous run in --out (its files are removed first); without it a used "
                         "run folder is refused")
 
 
-def review_run(out_dir: Path, m: Mission) -> Any:
-    """Review the run folder with `flock-mav review`'s own code (the same metrics as every review)."""
+def review_run(out_dir: Path, m: Mission, handover_t_s: float | None = None) -> Any:
+    """Review the run folder with `flock-mav review`'s own code (the same metrics as every review);
+    `handover_t_s` (sim time) makes its times mission times."""
     from flock_mav.review.analyze import ReviewOptions, review
-    from flock_mav.review.load import load_runs
+    from flock_mav.review.load import load_runs, set_handover
 
     tol = m.criteria.formation_within_m
     opts = ReviewOptions(eps_r_m=tol) if tol is not None else ReviewOptions()
-    return review(load_runs([out_dir])[0], opts)
+    record = load_runs([out_dir])[0]
+    set_handover(record, handover_t_s)
+    return review(record, opts)
 
 
 def evaluate(m: Mission, state: RunState, reviewed: Any | None) -> dict[str, dict[str, Any]]:
@@ -63,7 +87,10 @@ def evaluate(m: Mission, state: RunState, reviewed: Any | None) -> dict[str, dic
     checks["agents_ran"] = {"ok": not dead, "value": "every agent ran to the end" if not dead else
                             f"died unexpectedly: {', '.join(dead)}"}
     met = reviewed.metrics if reviewed is not None else {}
-    t0 = state.handover_t_s or 0.0
+    # the handover in review's record time (its 0 is the first log record, the simulator's clock reads
+    # zero at sim_epoch_s): mission time = record time - t0
+    epoch = getattr(getattr(reviewed, "record", None), "sim_epoch_s", None) or 0.0
+    t0 = (state.handover_t_s or 0.0) + epoch
     if c.no_collisions:
         sim_n = int(last.get("collisions") or 0)
         log_n = int(((met.get("safety") or {}).get("reported_collisions_total")) or 0)
@@ -83,18 +110,28 @@ def evaluate(m: Mission, state: RunState, reviewed: Any | None) -> dict[str, dic
         final = form.get("max_target_error_final_m")
         ok = (formed_at is not None and formed_at <= float(c.formation_by_s or 0)
               and final is not None and final <= c.formation_within_m)
-        checks["formation"] = {"ok": ok, "value": {
+        value: dict[str, Any] = {
             "formed_at_mission_s": None if formed_at is None else round(formed_at, 2),
             "final_max_target_error_m": None if final is None else round(final, 3),
             "share_of_time_within": form.get("share_within_tolerance"),
-            "reform_after_crash": form.get("reform_after_crash")}}
+            "reform_after_crash": [{"vehicle": vehicle_name(int(r["robot"])), "robot": r["robot"],
+                                    "crash_at_mission_s": None if r.get("t_crash") is None
+                                    else round(float(r["t_crash"]) - t0, 2),
+                                    "reform_time": r.get("reform_time")}
+                                   for r in form.get("reform_after_crash") or []] or None}
+        if formed_at is not None and formed_at <= 0:
+            value["formed_note"] = (f"already within {c.formation_within_m:g} m at the handover (first within "
+                                    f"{-formed_at:.2f} s before it, during take-off)")
+        checks["formation"] = {"ok": ok, "value": value}
     detection = met.get("detection") or {}
     if c.detection_within_bound:
         per = detection.get("per_crash") or []
         ok = bool(detection.get("all_within_bound")) and len(per) == len(
             [f for f in m.faults if f.kind == "crash"]) and all(p["all_correct_detect_after"] is not None for p in per)
         checks["detection_within_bound"] = {"ok": ok, "value": [
-            {"robot": p["robot"], "all_detect_after_s": p["all_correct_detect_after"],
+            {"vehicle": vehicle_name(int(p["robot"])), "robot": p["robot"],
+             "crash_at_mission_s": None if p.get("t_crash") is None else round(float(p["t_crash"]) - t0, 2),
+             "all_detect_after_s": p["all_correct_detect_after"],
              "worst_activations": p["worst_activations"]} for p in per] or "no crash observed"}
     if c.no_false_suspicions:
         n = detection.get("mistakes_total")
@@ -214,13 +251,13 @@ def format_summary(doc: dict[str, Any]) -> str:
         lines.append(f"  {'pass' if c['ok'] else 'FAIL'}  {name:<28} {_value_text(c['value'])}")
     lines.extend(f"  {'':4}  {k:<28} {_value_text(v)}" for k, v in doc["figures"].items() if v is not None)
     lines.extend(f"  note  {e['process']} exited with code {e['returncode']} {_when(e)}" for e in doc["process_exits"])
-    lines.append(f"  landed {doc['landed']}")
+    lines.append(f"  landed {_landed_text(doc['landed'])}")
     return "\n".join(lines)
 
 
 def _when(exit_record: dict[str, Any]) -> str:
     t = exit_record.get("mission_t_s")
-    return "before the handover" if t is None else f"at t={t} s"
+    return "before the handover" if t is None else f"at mission t={t} s"
 
 
 def _value_text(v: Any) -> str:
@@ -231,6 +268,13 @@ def _value_text(v: Any) -> str:
     if isinstance(v, list):
         return "; ".join(_value_text(x) for x in v)
     return str(v)
+
+
+def _landed_text(landed: Any) -> str:
+    """The vehicles LAND brought down, as users see them (sysid first); '-' for none."""
+    if not isinstance(landed, list):
+        return str(landed)
+    return vehicle_list([int(i) for i in landed])
 
 
 def print_summary(doc: dict[str, Any], stream: TextIO | None = None) -> None:
@@ -254,7 +298,7 @@ def print_summary(doc: dict[str, Any], stream: TextIO | None = None) -> None:
             table.add_row("", k, _value_text(v))
     for e in doc["process_exits"]:
         table.add_row("[yellow]note[/]", e["process"], f"exited with code {e['returncode']} {_when(e)}")
-    table.add_row("", "landed", str(doc["landed"]))
+    table.add_row("", "landed", _landed_text(doc["landed"]))
     Console(file=stream).print(table)
 
 
@@ -268,7 +312,7 @@ def finish(mission: Mission, state: RunState, signals: StopSignals | None = None
             progress("stopped; reviewing the logs for the summary ...")
         t0 = time.monotonic()
         try:
-            reviewed = review_run(Path(state.out_dir), mission)
+            reviewed = review_run(Path(state.out_dir), mission, state.handover_t_s)
         except Exception as exc:  # the flight happened; a review failure is reported, not fatal
             state.error = state.error or f"review failed: {type(exc).__name__}: {exc}"
         state.review_s = round(time.monotonic() - t0, 3)
@@ -285,12 +329,13 @@ def finish(mission: Mission, state: RunState, signals: StopSignals | None = None
 
 def fly_and_finish(path: str | Path, out_dir: str | Path | None, progress: Callable[[str], None] = print,
                    speedup: float | None = None, overwrite: bool = False,
-                   observer: StatusObserver | None = None) -> tuple[dict[str, Any], RunState]:
+                   observer: StatusObserver | None = None,
+                   gcs: tuple[tuple[str, int], ...] = ()) -> tuple[dict[str, Any], RunState]:
     """Fly a mission file and write its metrics.json and summary.json; every stop signal from the start
     to the written summary is recorded, none cuts the review or the summary short."""
     with StopSignals() as signals:
         mission, state = run_mission(path, out_dir, progress, speedup=speedup, overwrite=overwrite,
-                                     signals=signals, observer=observer)
+                                     signals=signals, observer=observer, gcs=gcs)
         return finish(mission, state, signals, progress), state
 
 
@@ -305,7 +350,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         doc, state = fly_and_finish(args.mission, args.out, progress=lambda s: print(s, flush=True),
                                     speedup=args.speedup, overwrite=args.overwrite,
-                                    observer=None if view is None else view.observe)
+                                    observer=None if view is None else view.observe,
+                                    gcs=tuple(getattr(args, "gcs", ()) or ()))
     finally:
         if view is not None:
             view.close()

@@ -26,12 +26,14 @@ import numpy as np
 
 from flock_mav.errors import FlockMavError
 from flock_mav.mission import live as live_figures
+from flock_mav.mission.attach import attach_lines
 from flock_mav.mission.control import AsyncSimControl, ControlError
 from flock_mav.mission.gcs import GroundStation
 from flock_mav.mission.processes import Child, Supervisor
 from flock_mav.mission.security import CONTROL_TOKEN_FILE, SIGNING_KEY_FILE, RunSecrets, make_secrets
 from flock_mav.mission.spec import Fault, Mission, agent_look_intervals_s, load_mission, with_overrides
 from flock_mav.mission.world import obstacles_latlon, path_latlon, world_document, write_toml
+from flock_mav.protocol.identity import sysid
 from flock_mav.schedule.rate_bound import CLOCK_TOLERANCE_S
 from flock_mav.signals import StopSignals
 from sim_vehicle.config import SimConfig
@@ -160,11 +162,19 @@ def _flying_pid(marker: Path) -> int | None:
 
 @dataclass
 class RunState:
-    """What the runner learns while the mission flies (it goes into summary.json)."""
+    """What the runner learns while the mission flies (it goes into summary.json).
+
+    Time bases: `*_mission_s`, `at_s` and `mission_t_s` are mission time (0 at the handover);
+    `handover_t_s`, `end_t_s`, `sim_t_s`, `applied_sim_t_s` and the statuses' `t_s` are simulator
+    time (0 at its start); `wall_s` and `review_s` are wall seconds. Vehicles are 0-based indexes
+    (`vehicle`, `landed`), named for users as "sysid N (index i)" (`vehicle_name`).
+    """
 
     out_dir: Path
     handover_t_s: float | None = None
+    """Simulator time of the handover (mission time 0)."""
     end_t_s: float | None = None
+    """Simulator time when the survivors had landed."""
     statuses: list[dict[str, Any]] = field(default_factory=list)
     faults_applied: list[dict[str, Any]] = field(default_factory=list)
     process_exits: list[dict[str, Any]] = field(default_factory=list)
@@ -188,8 +198,11 @@ class MissionRunner:
 
     def __init__(self, mission: Mission, out_dir: Path, progress: Callable[[str], None] = print,
                  speedup: float | None = None, lockstep: bool | None = None,
-                 signals: StopSignals | None = None, observer: StatusObserver | None = None) -> None:
+                 signals: StopSignals | None = None, observer: StatusObserver | None = None,
+                 gcs: tuple[tuple[str, int], ...] = ()) -> None:
         self.m = mission
+        self.gcs = gcs
+        """Ground stations every vehicle is streamed to (`--gcs udp:HOST:PORT`: the simulator's --out)."""
         self.observer = observer
         """Called with every status polled after the handover (the live view); it must not block."""
         self.out = out_dir
@@ -228,6 +241,8 @@ class MissionRunner:
                 "--link-tlogs", str(self.out / LINKS_DIR)]
         assert self.secrets is not None
         argv += self.secrets.sim_args()
+        for host, port in self.gcs:
+            argv += ["--out", f"udp:{host}:{port}"]
         argv += ["--lockstep"] if self.lockstep else ["--speedup", "max" if self.speedup == float("inf")
                                                       else str(self.speedup)]
         self.sim = self.sup.start("sim", argv, self.out / SIM_LOG)
@@ -334,8 +349,10 @@ class MissionRunner:
                     await self._ask("agent_fault", vehicle=i, kind="memory_corruption", variant=int(f.case or 0),
                                     start_s=at, end_s=t0 + float(f.end_s or f.at_s), seed=self.m.schedule.seed + i,
                                     at_s=at)
-            self.state.faults_applied.append({"kind": f.kind, "vehicle": f.vehicle, "at_s": f.at_s,
-                                              "sim_t_s": at, "by": "simulator" if f not in mine else "runner"})
+            self.state.faults_applied.append({
+                "kind": f.kind, "vehicle": f.vehicle, "at_s": f.at_s, "sim_t_s": at,
+                **({"vehicle_name": vehicle_name(int(f.vehicle))} if isinstance(f.vehicle, int) else {}),
+                "by": "simulator" if f not in mine else "runner"})
         return mine
 
     def _leader(self, status: dict[str, Any]) -> int | None:
@@ -358,7 +375,8 @@ class MissionRunner:
         for rec in self.state.faults_applied:
             if rec["kind"] == f.kind and rec["at_s"] == f.at_s and rec["vehicle"] == f.vehicle:
                 rec["resolved_vehicle"] = target
-                rec["applied_t_s"] = status["t_s"]
+                rec["vehicle_name"] = vehicle_name(target)
+                rec["applied_sim_t_s"] = status["t_s"]  # sim time; its mission time is at_s
 
     # -- the flight --------------------------------------------------------------------------------
     async def fly(self) -> RunState:
@@ -376,6 +394,8 @@ class MissionRunner:
         try:
             world = self._prepare()
             await self._start_sim(world)
+            for line in attach_lines(self.ready, self.out):
+                self.progress(line)
             self._start_agents()
             gcs = GroundStation([int(v["ground_port"]) for v in self.ready["vehicles"]],
                                 log_path=self.out / GCS_LOG)
@@ -388,7 +408,8 @@ class MissionRunner:
             t0 = float((await self._ask("status"))["t_s"])
             self.state.handover_t_s = t0
             self._t = 0.0
-            self.progress(f"handover to the agents at sim t={t0:.1f} s; mission runs {self.m.duration_s:g} s")
+            self.progress(f"handover to the agents at sim t={t0:.1f} s = mission t=0 (every time below is mission "
+                          f"time unless it says sim t); mission runs {self.m.duration_s:g} s")
             pending = sorted(await self._schedule_faults(t0), key=lambda f: f.at_s)
             next_line = 0.0
             while True:
@@ -518,17 +539,30 @@ def _compact(status: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+def vehicle_name(index: int) -> str:
+    """A vehicle as users see it: its MAVLink system id first (what MAVProxy, QGroundControl and MAVSDK
+    show), then the 0-based index mission files use."""
+    return f"sysid {sysid(index)} (index {index})"
+
+
+def vehicle_list(indexes: list[int]) -> str:
+    """Several vehicles, or '-' for none."""
+    return ", ".join(vehicle_name(i) for i in indexes) or "-"
+
+
 def _progress_line(status: dict[str, Any], t: float, m: Mission, beliefs: dict[int, dict[str, Any]]) -> str:
     crashed = [v["index"] for v in status["vehicles"] if v["crashed"]]
     live = {v["index"] for v in status["vehicles"] if not v["crashed"]}
     leaders = sorted(i for i, b in beliefs.items() if i in live and b.get("is_leader"))
     suspected = [b["suspected"] for i, b in beliefs.items() if i in live and b.get("suspected") is not None]
     shape = live_figures.formation_figure(m, status, leaders[0] if len(leaders) == 1 else None)
-    return (f"  t={t:7.1f}/{m.duration_s:g} s  x{status.get('realtime_factor', 0):.1f}  "
+    return (f"  mission t={t:7.1f}/{m.duration_s:g} s (sim t={float(status.get('t_s', 0.0)):.1f} s)  "
+            f"x{status.get('realtime_factor', 0):.1f}  "
             f"activations {status.get('activations', 0)}  collisions {status.get('collisions', 0)}  "
             + (f"{shape}  " if shape else "")
-            + f"crashed {crashed or '-'}  suspected {min(suspected, default=0)}..{max(suspected, default=0)}  "
-            f"leader {leaders or '-'}")
+            + f"crashed {vehicle_list(crashed)}  "
+            f"suspected by each agent {min(suspected, default=0)}..{max(suspected, default=0)} vehicles  "
+            f"leader {vehicle_list(leaders)}")
 
 
 def _tail(path: Path, lines: int = 5) -> str:
@@ -541,12 +575,13 @@ def _tail(path: Path, lines: int = 5) -> str:
 def run_mission(path: str | Path, out_dir: str | Path | None = None, progress: Callable[[str], None] = print,
                 speedup: float | None = None, overwrite: bool = False,
                 signals: StopSignals | None = None,
-                observer: StatusObserver | None = None) -> tuple[Mission, RunState]:
+                observer: StatusObserver | None = None,
+                gcs: tuple[tuple[str, int], ...] = ()) -> tuple[Mission, RunState]:
     """Load, validate and fly a mission file (nothing starts if the file is invalid or the run folder
     is a used one and `overwrite` is not given); `observer` sees every status after the handover."""
     mission = with_overrides(load_mission(path), speedup=speedup)
     out = Path(out_dir) if out_dir else Path("runs") / f"{mission.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     claim_run_folder(out, overwrite)
-    runner = MissionRunner(mission, out, progress, signals=signals, observer=observer)
+    runner = MissionRunner(mission, out, progress, signals=signals, observer=observer, gcs=gcs)
     state = asyncio.run(runner.fly())
     return mission, state

@@ -128,6 +128,8 @@ class RunRecord:
     tracks: dict[int, Track]
     start_t: float = 0.0
     end_t: float = 0.0
+    speedup: float | None = None
+    """Sim seconds per wall second the run asked for (its mission's), None if unknown."""
     labels: dict[int, str] = field(default_factory=dict)
     activations: list[Activation] = field(default_factory=list)
     """Activations as the robots reported them (what each believed)."""
@@ -158,6 +160,8 @@ class RunRecord:
     """The record time at which the simulator's clock (time_boot_ms, agents' sim_time_ms) read zero."""
     t0_us: int | None = None
     """The tlog stamp of record time zero."""
+    handover_t: float | None = None
+    """Record time of a mission's handover (mission time 0: every vehicle at altitude), when known."""
     agent_looks: list[Any] = field(default_factory=list)
     """Telemetry perception: every agent's `look` records (flock_mav.metrics.perception.LookRecord)."""
     agent_activations: dict[int, int] = field(default_factory=dict)
