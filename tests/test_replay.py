@@ -46,6 +46,7 @@ def test_stepping_to_the_crash_draws_the_crashed_vehicle_crashed(replay_page: Pa
     assert after["t"] == pytest.approx(4.5, abs=0.05)
     v2 = after["vehicles"][2]
     assert after["crashed"] == [2] and v2["style"] == "crashed"
+    assert [v["tag"] for v in after["vehicles"]] == ["1", "2", "3"]  # drawn with their system ids
     assert sorted(v2["suspected_by"]) == [0, 1] and after["false_suspicions_drawn"] == 0
     assert after["vehicles"][0]["style"] == "leader"  # every agent believes vehicle 0 leads
     mistake = state_at(replay_page, tmp_path / "p", "t=1.5")

@@ -302,7 +302,9 @@ SCRIPT = r"""
           ctx.strokeStyle = '#fff'; ctx.lineWidth = 1; ctx.stroke();
         }
         ctx.fillStyle = crashed[i] ? CRASH : '#1d2430'; ctx.font = '11px sans-serif';
-        ctx.fillText(String(rr), v[0] + 9, v[1] - 7);
+        var sysid = /sysid (\d+)/.exec(d.labels[i] || '');  // a vehicle is named by its system id, as ground stations do
+        info.tag = sysid ? sysid[1] : String(rr);
+        ctx.fillText(info.tag, v[0] + 9, v[1] - 7);
         var count = d.suspected ? d.suspected[i] : null;  // live: how many the agent suspects (its status line)
         if (count && !crashed[i]) {
           ctx.fillStyle = FALSE_SUSPICION; ctx.font = 'bold 10px sans-serif'; ctx.fillText('suspects ' + count, v[0] + 9, v[1] + 12);
