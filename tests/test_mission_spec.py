@@ -55,6 +55,11 @@ def _write(tmp_path: Path, text: str) -> Path:
     return p
 
 
+def test_a_fault_may_name_its_vehicle_by_sysid_as_ground_stations_do(tmp_path):
+    m = load_mission(_write(tmp_path, GOOD.replace("vehicle = 2", "sysid = 3", 1)))
+    assert m.faults[0].vehicle == 2 == load_mission(_write(tmp_path, GOOD)).faults[0].vehicle
+
+
 def test_a_valid_mission_loads(tmp_path):
     m = load_mission(_write(tmp_path, GOOD))
     assert m.vehicles.count == 5 and m.schedule.k == 2 and len(m.obstacles) == 2
@@ -71,6 +76,9 @@ def test_a_valid_mission_loads(tmp_path):
         ("step_m = 0.2", "stepm = 1", "algorithm.params.stepm", "unknown parameter"),
         ('name = "move-right"', 'name = "zz"', "algorithm.name", "unknown algorithm"),
         ("vehicle = 2", "vehicle = 9", "faults[0].vehicle", "0..4"),
+        ("vehicle = 2", "sysid = 6", "faults[0].sysid", "1..5"),
+        ("vehicle = 2", "sysid = 0", "faults[0].sysid", ">= 1"),
+        ("vehicle = 2", "vehicle = 2\nsysid = 3", "faults[0].sysid", "not both"),
         ("at_s = 10", "at_s = 100", "faults[0].at_s", "after the mission ends"),
         ("case = 3", "case = 7", "faults[2].case", "1..4"),
         ("end_s = 15", "end_s = 1", "faults[2].end_s", "> 5"),

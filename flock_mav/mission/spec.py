@@ -584,6 +584,15 @@ def _fault(file: str, i: int, raw: Any, count: int) -> Fault:
         raise r.fail("vehicle", 'must be a vehicle index or "leader"')
     if isinstance(vehicle, int) and not 0 <= vehicle < count:
         raise r.fail("vehicle", f"must be in 0..{count - 1} (got {vehicle})")
+    by_sysid = r.integer("sysid", None, ge=1)  # the name ground stations show: vehicle index + 1
+    if by_sysid is not None:
+        if vehicle is not None:
+            raise r.fail("sysid", "give vehicle (an index) or sysid, not both")
+        if count > UNIQUE_SYSIDS:
+            raise r.fail("sysid", f"names one vehicle only in a swarm of up to {UNIQUE_SYSIDS}; use vehicle (index)")
+        if by_sysid > count:
+            raise r.fail("sysid", f"must be in 1..{count} (got {by_sysid})")
+        vehicle = by_sysid - 1
     vehicles = tuple(r.get("vehicles", list, []))
     if any(not isinstance(x, int) or not 0 <= x < count for x in vehicles):
         raise r.fail("vehicles", f"must be indexes in 0..{count - 1}")
@@ -593,7 +602,7 @@ def _fault(file: str, i: int, raw: Any, count: int) -> Fault:
     fault = Fault(kind=kind, at_s=at_s, vehicle=vehicle, vehicles=vehicles, end_s=end_s, case=case, link=link,
                   drop=r.number("drop", 1.0, ge=0, le=1), delay_ms=r.number("delay_ms", 0.0, ge=0))
     if kind in ("crash", "agent_kill", "link_loss") and vehicle is None:
-        raise r.fail("vehicle", f"a {kind} fault needs a vehicle")
+        raise r.fail("vehicle", f"a {kind} fault needs a vehicle (its index, \"leader\") or a sysid")
     if kind == "corrupt":
         if case is None or case > 4:
             raise r.fail("case", "a corrupt fault needs case 1..4 (thesis 6.2)")
