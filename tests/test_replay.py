@@ -157,3 +157,18 @@ def test_a_log_without_positions_has_no_replay_and_says_so(tmp_path: Path, capsy
     assert "no vehicle positions" in capsys.readouterr().err and not (tmp_path / "r.html").exists()
     assert main(["review", str(log), "--html", str(tmp_path / "report.html")]) == 0  # the report leaves it out
     assert "data-probe='replay'" not in (tmp_path / "report.html").read_text()
+
+
+def test_a_run_with_a_handover_replays_on_mission_time(tmp_path: Path) -> None:
+    """With summary.json's handover, the page shows mission time (0 at the handover) and #t= is that time."""
+    folder = write_run(tmp_path / "run")
+    from flock_mav.review.load import load_runs
+
+    epoch = load_runs([folder])[0].sim_epoch_s or 0.0
+    (folder / "summary.json").write_text(json.dumps({"handover_t_s": 1.0 - epoch}))  # record t = 1 s
+    page = tmp_path / "replay.html"
+    assert main(["review", str(folder), "--replay", str(page), "--formation-samples", "40"]) == 0
+    state = state_at(page, tmp_path / "p", f"t={CRASH_T + 0.5 - 1.0}")
+    assert state["time_base"] == "mission" and state["t"] == pytest.approx(CRASH_T + 0.5, abs=0.05)
+    assert state["t_shown"] == pytest.approx(CRASH_T - 0.5, abs=0.05) and state["crashed"] == [2]
+    assert "mission t = " in dump_dom(file_url(page, "t=1"), tmp_path / "p", 1500)  # the time shown beside the slider

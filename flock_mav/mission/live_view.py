@@ -98,6 +98,7 @@ class LiveFeed:
         n = mission.vehicles.count
         self.meta: dict[str, Any] = {
             "format": replay.REPLAY_FORMAT, "version": replay.REPLAY_VERSION, "time_unit": "s",
+            "time_base": "mission", "t0": 0.0,  # its frames are on the mission's clock already
             "robots": list(range(n)), "labels": [f"vehicle {i} (sysid {i + 1})" for i in range(n)],
             "scale": replay.CM, "obstacles": replay.obstacles_doc(mission.obstacles),
             "path": [[float(x), float(y)] for x, y in mission.leader.waypoints],

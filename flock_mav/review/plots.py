@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.ticker import FuncFormatter, MaxNLocator
 
 from flock_mav.plot import draw_obstacles
 from flock_mav.review.analyze import Review
@@ -31,8 +32,19 @@ def _figure(w: float, h: float) -> Figure:
     return fig
 
 
-def _unit(review: Review) -> str:
-    return "s" if review.record.time_unit == "s" else "engine time"
+def _time_axis(ax, review: Review, note: str = "") -> None:  # type: ignore[no-untyped-def]
+    """Label a time axis with its base: mission time (0 at the handover) where the run has one, the
+    ticks shifted from record time, else log or engine time."""
+    handover = review.record.handover_t if review.record.time_unit == "s" else None
+    if handover is None:
+        base = "engine time" if review.record.time_unit != "s" else "log t (s), 0 at the first record"
+    else:  # ticks at round mission times, placed in record time
+        lo, hi = ax.get_xlim()
+        ticks = [t for t in MaxNLocator(8).tick_values(lo - handover, hi - handover) if lo <= t + handover <= hi]
+        ax.set_xticks([t + handover for t in ticks])
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda t, _pos: f"{t - handover:g}"))
+        base = "mission t (s), 0 at the handover"
+    ax.set_xlabel(base + (f"; {note}" if note else ""))
 
 
 EVENT_STYLE = {"takeoff": ("tab:blue", ":"), "handover": ("tab:green", "-."), "crash": ("tab:red", "--"),
@@ -84,7 +96,8 @@ def trajectories(review: Review) -> Figure | None:
             pos = c.position
         ax.scatter(*pos, marker="x", s=80, color="tab:red", zorder=4)
         a = after.get(c.robot)
-        note = f"crash {c.robot} @ {c.t:.3g}" + ("" if c.robot not in after else
+        t0 = rec.handover_t if rec.handover_t is not None and rec.time_unit == "s" else 0.0
+        note = f"crash {rec.label(c.robot)} @ {c.t - t0:.3g}" + ("" if c.robot not in after else
                                                   (f", all detect +{a:.3g}" if a is not None else ", not all detect"))
         ax.annotate(note, pos, xytext=(4, 4), textcoords="offset points", fontsize=7, color="tab:red")
     for k, col in enumerate(rec.collisions[:50]):
@@ -128,7 +141,7 @@ def formation_error(review: Review) -> Figure | None:
                             [np.ones(1)])
     if finite.size and finite.min() > 0 and finite.max() / max(finite.min(), 1e-12) > 100:
         ax.set_yscale("log")
-    ax.set_xlabel(f"t ({_unit(review)})")
+    _time_axis(ax, review)
     ax.set_ylabel("metres")
     ax.set_title("formation error", fontsize=10)
     ax.legend(fontsize=7, loc="best")
@@ -166,7 +179,7 @@ def detection_timeline(review: Review) -> Figure | None:
     ax.set_yticks(range(len(observers)), [str(o) for o in observers], fontsize=7)
     ax.set_ylim(-0.6, len(observers) - 0.4)
     ax.set_xlim(rec.start_t, max(rec.end_t, rec.start_t + 1e-9))
-    ax.set_xlabel(f"t ({_unit(review)}); red: suspects a crashed robot, orange: false suspicion, |: detection")
+    _time_axis(ax, review, "red: suspects a crashed robot, orange: false suspicion, |: detection")
     ax.set_ylabel("observer")
     ax.set_title("failure detection", fontsize=10)
     fig.tight_layout()
@@ -189,7 +202,7 @@ def separation(review: Review) -> Figure | None:
     if thr:
         ax.axhline(thr, color="tab:red", lw=0.8, ls=":", label=f"contact {thr:g} m")
     _event_lines(ax, review)
-    ax.set_xlabel(f"t ({_unit(review)})")
+    _time_axis(ax, review)
     ax.set_ylabel("metres")
     ax.set_title("minimum separation", fontsize=10)
     ax.legend(fontsize=7, loc="best")
@@ -258,7 +271,7 @@ def timeline(review: Review) -> Figure | None:
         ax.set_ylabel("battery (%)", fontsize=8)
         ax.set_ylim(-3, 103)
         _event_lines(ax, review, labels=False)
-    axes[-1].set_xlabel(f"t ({_unit(review)})")
+    _time_axis(axes[-1], review)
     for a in axes:
         a.tick_params(labelsize=7)
     fig.tight_layout()

@@ -160,6 +160,9 @@ def replay_data(review: Review, events: list[dict[str, Any]] | None = None,
     pos = rec.positions_at(times) if rec.robots else np.zeros((len(times), 0, 2))
     doc: dict[str, Any] = {
         "format": REPLAY_FORMAT, "version": REPLAY_VERSION, "time_unit": rec.time_unit,
+        # the page shows mission time (0 at the handover) where the run has one: t - t0
+        "time_base": "mission" if rec.handover_t is not None and rec.time_unit == "s" else "log",
+        "t0": round(float(rec.handover_t), 3) if rec.handover_t is not None and rec.time_unit == "s" else 0.0,
         "robots": list(rec.robots), "labels": [rec.label(r) for r in rec.robots],
         "t": [round(float(t), 3) for t in times],
         "x": [_ints(pos[:, i, 0]) for i in range(len(rec.robots))],

@@ -76,7 +76,7 @@ SCRIPT = r"""
     var h = window.location.hash.replace(/^#/, '').split('&'), seek = null, play = false;
     h.forEach(function (kv) {
       var p = kv.split('=');
-      if (p[0] === 't' && p.length > 1 && isFinite(+p[1])) { seek = +p[1]; }
+      if (p[0] === 't' && p.length > 1 && isFinite(+p[1])) { seek = +p[1] + (self.d.t0 || 0); }  // the time shown
       if (p[0] === 'play') { play = true; }
     });
     if (root.dataset.live) {
@@ -150,7 +150,8 @@ SCRIPT = r"""
   };
 
   Replay.prototype.unit = function () { return this.d.time_unit === 's' ? ' s' : ''; };
-  Replay.prototype.fmt = function (t) { return (Math.round(t * 10) / 10).toFixed(1) + this.unit(); };
+  Replay.prototype.fmt = function (t) { return (Math.round((t - (this.d.t0 || 0)) * 10) / 10).toFixed(1) + this.unit(); };
+  Replay.prototype.tname = function () { return this.d.time_base === 'mission' ? 'mission t = ' : 't = '; };
 
   Replay.prototype.frameAt = function (t) {
     var ts = this.d.t, lo = 0, hi = ts.length - 1;
@@ -320,17 +321,18 @@ SCRIPT = r"""
       var q = px(here[ic]); ctx.fillStyle = '#000'; ctx.font = '16px sans-serif'; ctx.fillText('\u2605', q[0] - 6, q[1] + 6);
     });
     ctx.fillStyle = '#1d2430'; ctx.font = 'bold 13px sans-serif';
-    ctx.fillText('t = ' + this.fmt(t), 10, 18);
+    ctx.fillText(this.tname() + this.fmt(t), 10, 18);
     this.slider.max = Math.max(0, this.n() - 1);
     this.slider.value = f;
-    this.timeEl.textContent = 't = ' + this.fmt(t) + ' / ' + this.fmt(d.t[d.t.length - 1]);
+    this.timeEl.textContent = this.tname() + this.fmt(t) + ' / ' + this.fmt(d.t[d.t.length - 1]);
     Array.prototype.forEach.call(this.eventsEl.children, function (li) { li.classList.toggle('past', +li.dataset.t <= t); });
     var crashedIds = vehicles.filter(function (v) { return v.style === 'crashed'; }).map(function (v) { return v.robot; });
     if (!this.root.dataset.firstDrawMs) { this.root.dataset.firstDrawMs = Math.round(window.performance.now()); }
     this.root.dataset.t = t;
     this.root.dataset.frame = f;
     this.root.dataset.crashed = crashedIds.join(',');
-    this.stateEl.textContent = JSON.stringify({t: t, frame: f, frames: this.n(), t_first: d.t[0],
+    this.stateEl.textContent = JSON.stringify({t: t, t_shown: t - (d.t0 || 0), time_base: d.time_base || 'log',
+      frame: f, frames: this.n(), t_first: d.t[0],
       t_last: d.t[d.t.length - 1], updates: this.updates, playing: this.playing, leader: leader,
       suspicions_drawn: drawnSusp, false_suspicions_drawn: falseSusp, crashed: crashedIds, vehicles: vehicles,
       done: !!this.done});

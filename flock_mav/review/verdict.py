@@ -91,7 +91,10 @@ def _subtitle(record: RunRecord) -> str:
     parts.append(f"{record.end_t - record.start_t:.4g}{unit} ({record.source})")
     if record.crashes:
         su = " s" if record.time_unit == "s" else ""
-        parts.append("crashes: " + ", ".join(f"{record.label(c.robot)} at {c.t:.4g}{su}" for c in record.crashes))
+        t0 = record.handover_t if record.handover_t is not None and record.time_unit == "s" else None
+        base = "mission t = " if t0 is not None else ""  # mission time, 0 at the handover, as the summary says
+        parts.append("crashes: " + ", ".join(f"{record.label(c.robot)} at {base}{c.t - (t0 or 0.0):.4g}{su}"
+                                             for c in record.crashes))
     return " · ".join(parts)
 
 
