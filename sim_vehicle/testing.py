@@ -186,6 +186,13 @@ class CoreHarness:
             self.wall_s += self.core.frame_us / 1e6
             self.core.step(self.wall_s, lockstep=lockstep)
 
+    def run_until(self, done: Any, max_s: float, step_s: float = 0.5) -> None:
+        """Advance the core in steps of step_s until done() is true, for at most max_s of sim time."""
+        for _ in range(int(max_s / step_s)):
+            if done():
+                return
+            self.run(step_s)
+
 
 class InProcessAgents:
     """Stand-in onboard agents for a CoreHarness: declare themselves ACTIVE, assemble snapshots and

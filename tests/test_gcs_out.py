@@ -10,9 +10,9 @@ import socket
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import pytest
+from mavproxy_driver import MAVPROXY, needs_mavproxy, say, wait_text
 from pymavlink import mavutil
 
 from flock_mav.protocol import ports, routing
@@ -20,7 +20,6 @@ from flock_mav.protocol.dialect import mavlink
 from sim_vehicle.gcs_out import parse_out, route
 from sim_vehicle.testing import SimProcess
 
-MAVPROXY = Path(sys.executable).parent / "mavproxy.py"
 N = 3
 
 
@@ -136,7 +135,7 @@ def _free_udp_port() -> int:
         return s.getsockname()[1]
 
 
-@pytest.mark.skipif(not MAVPROXY.exists(), reason="MAVProxy is not installed in this venv (dev extra)")
+@needs_mavproxy
 def test_mavproxy_on_one_port_sees_and_commands_the_swarm(tmp_path):
     port = _free_udp_port()
     out = tmp_path / "mavproxy.out"
@@ -147,7 +146,6 @@ def test_mavproxy_on_one_port_sees_and_commands_the_swarm(tmp_path):
             stdin=subprocess.PIPE, stdout=out.open("w"), stderr=subprocess.STDOUT, text=True, cwd=tmp_path,
             env={"HOME": str(tmp_path), "PATH": "/usr/bin:/bin", "MAVLINK20": "1", "PYTHONUNBUFFERED": "1"})
         try:
-            from tests.test_security_mavproxy import say, wait_text
 
             for s in (1, 2, 3):
                 assert wait_text(out, f"Detected vehicle {s}:1", 20), out.read_text()

@@ -8,14 +8,12 @@ import sys
 import time
 from pathlib import Path
 
-import pytest
+from mavproxy_driver import MAVPROXY, needs_mavproxy, say, stop, wait_text
 
 from flock_mav.protocol.link_security import write_key
 from sim_vehicle.testing import SimProcess
 
-MAVPROXY = Path(sys.executable).parent / "mavproxy.py"
-pytestmark = pytest.mark.skipif(not MAVPROXY.exists(), reason="MAVProxy is not installed in this venv (pip install "
-                                "MAVProxy; it is in the dev extra)")
+pytestmark = needs_mavproxy
 
 
 def mavproxy(port: int, passphrase: str, workdir: Path) -> tuple[subprocess.Popen[str], Path]:
@@ -30,28 +28,10 @@ def mavproxy(port: int, passphrase: str, workdir: Path) -> tuple[subprocess.Pope
     return p, out
 
 
-def wait_text(path: Path, text: str, timeout_s: float) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if text in path.read_text(errors="replace"):
-            return True
-        time.sleep(0.1)
-    return False
 
 
-def stop(p: subprocess.Popen[str]) -> None:
-    p.terminate()
-    try:
-        p.wait(5)
-    except subprocess.TimeoutExpired:
-        p.kill()
-        p.wait()
 
 
-def say(p: subprocess.Popen[str], out: Path, cmd: str, reply: str) -> None:
-    p.stdin.write(cmd + "\n")  # type: ignore[union-attr]
-    p.stdin.flush()  # type: ignore[union-attr]
-    assert wait_text(out, reply, 5), out.read_text()
 
 
 def test_mavproxy_flies_a_signed_vehicle(tmp_path):
@@ -63,9 +43,9 @@ def test_mavproxy_flies_a_signed_vehicle(tmp_path):
         p, out = mavproxy(sim.ground_port(0), passphrase, tmp_path)
         try:
             assert wait_text(out, "online system 1", 20), out.read_text()
-            say(p, out, "mode guided", "DO_SET_MODE: ACCEPTED")
-            say(p, out, "arm throttle", "COMPONENT_ARM_DISARM: ACCEPTED")
-            say(p, out, "takeoff 10", "NAV_TAKEOFF: ACCEPTED")
+            say(p, out, "mode guided", "DO_SET_MODE: ACCEPTED", timeout_s=5)
+            say(p, out, "arm throttle", "COMPONENT_ARM_DISARM: ACCEPTED", timeout_s=5)
+            say(p, out, "takeoff 10", "NAV_TAKEOFF: ACCEPTED", timeout_s=5)
             deadline = time.monotonic() + 5
             while (v := sim.control("status")["vehicles"][0])["alt_m"] < 2.0 and time.monotonic() < deadline:
                 time.sleep(0.1)

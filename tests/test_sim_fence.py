@@ -6,12 +6,12 @@ import math
 
 import numpy as np
 import pytest
+from autopilot_flight import brisk_harness
 
 from flock_mav.protocol import units
 from flock_mav.protocol.dialect import mavlink as M
 from flock_mav.protocol.modes import CopterMode
 from sim_vehicle import fence
-from sim_vehicle.config import SimConfig
 from sim_vehicle.state import Phase
 from sim_vehicle.testing import CoreHarness
 
@@ -20,25 +20,9 @@ ACCEPTED, DENIED = M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_DENIED
 GEOFENCE = M.MAV_SYS_STATUS_GEOFENCE
 
 
-FAST = {"WPNAV_SPEED": 1200, "WPNAV_ACCEL": 500, "WPNAV_SPEED_UP": 600, "WPNAV_SPEED_DN": 500, "LAND_SPEED": 200,
-        "RTL_ALT": 800}
-"""Brisk limits, to keep the flights (and the tests) short."""
-
-
 @pytest.fixture
 def h() -> CoreHarness:
-    harness = CoreHarness(SimConfig(count=3))
-    for name, value in FAST.items():
-        harness.core.params.set(V, name, value)
-    return harness
-
-
-def run_until(h: CoreHarness, done, max_s: float) -> None:
-    """Run the core in half-second steps until done() (at most max_s)."""
-    for _ in range(int(max_s * 2)):
-        if done():
-            return
-        h.run(0.5)
+    return brisk_harness(V)
 
 
 def param_set(h: CoreHarness, name: str, value: float) -> None:
@@ -62,10 +46,10 @@ def fly_to(h: CoreHarness, north: float, alt: float) -> None:
     assert h.command(V, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == ACCEPTED
     assert h.command(V, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, alt) == ACCEPTED
     f = h.core.fleet
-    run_until(h, lambda: f.phase[V] == Phase.FLYING, 10)
+    h.run_until(lambda: f.phase[V] == Phase.FLYING, 10)
     h.send(V, h.gcs.set_position_target_local_ned_encode(0, int(h.core.sysids[V]), 1, M.MAV_FRAME_LOCAL_NED,
                                                          0x0DF8, north, 0, -alt, 0, 0, 0, 0, 0, 0, 0, 0))
-    run_until(h, lambda: abs(f.local_ne(V)[0] - north) < 0.5 and abs(f.vel_ne[V, 0]) < 0.2, 20)
+    h.run_until(lambda: abs(f.local_ne(V)[0] - north) < 0.5 and abs(f.vel_ne[V, 0]) < 0.2, 20)
     assert abs(f.local_ne(V)[0] - north) < 1.0
 
 
@@ -103,7 +87,7 @@ def test_circle_breach_reports_and_returns_home(h):
     assert s.onboard_control_sensors_enabled & GEOFENCE and not s.onboard_control_sensors_health & GEOFENCE
     assert h.core.fleet.mode[V] == CopterMode.RTL
     f = h.core.fleet
-    run_until(h, lambda: f.phase[V] == Phase.GROUND_DISARMED, 45)
+    h.run_until(lambda: f.phase[V] == Phase.GROUND_DISARMED, 45)
     assert f.phase[V] == Phase.GROUND_DISARMED and math.hypot(*f.local_ne(V)) < 1.5
     assert sys_status(h).onboard_control_sensors_health & GEOFENCE  # back inside: healthy again
 
@@ -117,7 +101,7 @@ def test_altitude_breach_lands_with_fence_action_2(h):
     assert h.core.fleet.mode[V] == CopterMode.LAND
     assert any("Max Alt" in m.text for m in h.ports[V][0].of_type("STATUSTEXT"))
     f = h.core.fleet
-    run_until(h, lambda: f.phase[V] == Phase.GROUND_DISARMED, 30)
+    h.run_until(lambda: f.phase[V] == Phase.GROUND_DISARMED, 30)
     assert f.phase[V] == Phase.GROUND_DISARMED and abs(f.local_ne(V)[0] - 5.0) < 1.0  # landed where it was
 
 
@@ -146,7 +130,7 @@ def test_set_home_moves_home_rtl_and_the_fence_but_not_local_ned(h):
     assert origin.latitude != home.latitude  # the EKF origin (LOCAL_NED's) stays where it was
     fly_to(h, 20.0, 10.0)
     assert h.command(V, M.MAV_CMD_NAV_RETURN_TO_LAUNCH) == ACCEPTED
-    run_until(h, lambda: f.phase[V] == Phase.GROUND_DISARMED, 40)
+    h.run_until(lambda: f.phase[V] == Phase.GROUND_DISARMED, 40)
     assert f.phase[V] == Phase.GROUND_DISARMED
     assert f.local_ne(V) == pytest.approx((10, 5), abs=1.5)
     assert h.command(V, M.MAV_CMD_DO_SET_HOME, 1) == ACCEPTED  # here

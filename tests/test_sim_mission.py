@@ -6,12 +6,12 @@ import math
 
 import numpy as np
 import pytest
+from autopilot_flight import brisk_harness
 
 from flock_mav.protocol import units
 from flock_mav.protocol.dialect import mavlink as M
 from flock_mav.protocol.modes import CopterMode
 from sim_vehicle import mission_service
-from sim_vehicle.config import SimConfig
 from sim_vehicle.state import Phase
 from sim_vehicle.testing import CoreHarness
 
@@ -20,25 +20,9 @@ ACCEPTED, FAILED, DENIED = M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_FAILED, M.MAV_RES
 REL = M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
 
 
-FAST = {"WPNAV_SPEED": 1200, "WPNAV_ACCEL": 500, "WPNAV_SPEED_UP": 600, "WPNAV_SPEED_DN": 500, "LAND_SPEED": 200,
-        "RTL_ALT": 800}
-"""Brisk limits, to keep the flights (and the tests) short."""
-
-
 @pytest.fixture
 def h() -> CoreHarness:
-    harness = CoreHarness(SimConfig(count=3))
-    for name, value in FAST.items():
-        harness.core.params.set(V, name, value)
-    return harness
-
-
-def run_until(h: CoreHarness, done, max_s: float) -> None:
-    """Run the core in half-second steps until done() (at most max_s)."""
-    for _ in range(int(max_s * 2)):
-        if done():
-            return
-        h.run(0.5)
+    return brisk_harness(V)
 
 
 def ground(h: CoreHarness) -> list:
@@ -194,12 +178,12 @@ def test_rtl_item_returns_home_and_set_current_jumps(h):
     assert h.command(V, M.MAV_CMD_DO_SET_MODE, 1, CopterMode.GUIDED) == ACCEPTED
     assert h.command(V, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == ACCEPTED
     assert h.command(V, M.MAV_CMD_MISSION_START, 0, 0) == ACCEPTED
-    run_until(h, lambda: h.core.fleet.phase[V] == Phase.FLYING, 10)
+    h.run_until(lambda: h.core.fleet.phase[V] == Phase.FLYING, 10)
     assert h.core.fleet.phase[V] == Phase.FLYING
     h.send(V, h.gcs.mission_set_current_encode(int(h.core.sysids[V]), 1, 4))  # skip the waypoint
     assert last(h, "MISSION_CURRENT").seq == 4
     f = h.core.fleet
-    run_until(h, lambda: f.phase[V] == Phase.GROUND_DISARMED, 40)
+    h.run_until(lambda: f.phase[V] == Phase.GROUND_DISARMED, 40)
     assert f.phase[V] == Phase.GROUND_DISARMED and math.hypot(*f.local_ne(V)) < 1.5
     assert float(np.max(np.abs(f.local_ne(V)))) < 1.5
     assert h.command(V, M.MAV_CMD_DO_SET_MISSION_CURRENT, 0) == DENIED  # home is not an item to fly

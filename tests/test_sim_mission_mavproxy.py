@@ -9,7 +9,7 @@ import sys
 import time
 from pathlib import Path
 
-import pytest
+from mavproxy_driver import MAVPROXY, needs_mavproxy, say, stop, wait_text
 from pymavlink import mavutil
 
 from flock_mav.protocol.geodesy import TangentPlane
@@ -18,9 +18,7 @@ from sim_vehicle.param_file import load_parm
 from sim_vehicle.params import TABLE
 from sim_vehicle.testing import SimProcess
 
-MAVPROXY = Path(sys.executable).parent / "mavproxy.py"
-pytestmark = pytest.mark.skipif(not MAVPROXY.exists(), reason="MAVProxy is not installed in this venv (pip install "
-                                "MAVProxy; it is in the dev extra)")
+pytestmark = needs_mavproxy
 POINTS = ((15.0, 0.0, 8.0), (15.0, 15.0, 10.0), (0.0, 15.0, 8.0))
 """(north, east, altitude) metres from home of the three waypoints."""
 
@@ -46,28 +44,10 @@ def waypoint_file(path: Path) -> Path:
     return path
 
 
-def wait_text(path: Path, text: str, timeout_s: float) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if text in path.read_text(errors="replace"):
-            return True
-        time.sleep(0.1)
-    return False
 
 
-def say(p: subprocess.Popen[str], out: Path, cmd: str, reply: str, timeout_s: float = 10) -> None:
-    p.stdin.write(cmd + "\n")  # type: ignore[union-attr]
-    p.stdin.flush()  # type: ignore[union-attr]
-    assert wait_text(out, reply, timeout_s), out.read_text()
 
 
-def stop(p: subprocess.Popen[str]) -> None:
-    p.terminate()
-    try:
-        p.wait(5)
-    except subprocess.TimeoutExpired:
-        p.kill()
-        p.wait()
 
 
 def test_mavproxy_loads_params_and_flies_a_mission(tmp_path):
