@@ -10,25 +10,12 @@ from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.action import ActionAsync
 from mavsdk.asyncio.plugins.offboard import OffboardAsync, PositionNedYaw
 from mavsdk.asyncio.plugins.telemetry import FlightMode, LandedState, TelemetryAsync
+from mavsdk_helpers import first
 
 from sim_vehicle.testing import SimProcess
 
 VEHICLE = 2
 
-
-async def first(gen, cond=lambda x: True, timeout_s: float = 20.0):
-    """The first item of a MAVSDK subscription that satisfies cond."""
-
-    async def scan():
-        async for item in gen:
-            if cond(item):
-                return item
-        raise AssertionError("subscription ended")
-
-    try:
-        return await asyncio.wait_for(scan(), timeout_s)
-    finally:
-        await gen.aclose()
 
 
 async def fly(port: int) -> dict:

@@ -18,25 +18,15 @@ from mavsdk.asyncio.plugins.mission import MissionAsync
 from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 from mavsdk.plugins.mission import MissionItem, MissionPlan
+from mavsdk_helpers import first
 
 from sim_vehicle.testing import SimProcess
 
 METRE_DEG = 1 / 111318.8
 
+WAIT_S = 30.0
+"""How long each telemetry condition gets (a mission's legs take longer than one command)."""
 
-async def first(gen, cond=lambda x: True, timeout_s: float = 30.0):
-    """The first item of a MAVSDK subscription that satisfies cond."""
-
-    async def scan():
-        async for item in gen:
-            if cond(item):
-                return item
-        raise AssertionError("subscription ended")
-
-    try:
-        return await asyncio.wait_for(scan(), timeout_s)
-    finally:
-        await gen.aclose()
 
 
 def waypoint(lat: float, lon: float, alt: float) -> MissionItem:
@@ -52,8 +42,9 @@ async def fly(port: int) -> dict:
         system = await mavsdk.first_autopilot(timeout_s=10.0)
         assert system is not None
         tel, act, mis = TelemetryAsync(system), ActionAsync(system), MissionAsync(system)
-        await first(tel.subscribe_health(), lambda h: h.is_global_position_ok and h.is_home_position_ok)
-        home = await first(tel.subscribe_home())
+        await first(tel.subscribe_health(), lambda h: h.is_global_position_ok and h.is_home_position_ok,
+                    timeout_s=WAIT_S)
+        home = await first(tel.subscribe_home(), timeout_s=WAIT_S)
         lat, lon = home.latitude_deg, home.longitude_deg
         seen["home_alt"] = home.absolute_altitude_m
         east = 15 * METRE_DEG / math.cos(math.radians(lat))
@@ -67,9 +58,9 @@ async def fly(port: int) -> dict:
         seen["raw"] = await MissionRawAsync(system).download_mission()
         await act.set_takeoff_altitude(8.0)
         await act.arm()
-        await first(tel.subscribe_armed(), lambda a: a)
+        await first(tel.subscribe_armed(), lambda a: a, timeout_s=WAIT_S)
         await act.takeoff()
-        await first(tel.subscribe_position(), lambda p: p.relative_altitude_m > 7.5)
+        await first(tel.subscribe_position(), lambda p: p.relative_altitude_m > 7.5, timeout_s=WAIT_S)
         await mis.start_mission()
         progress = []
 
@@ -94,7 +85,7 @@ async def fly(port: int) -> dict:
         recorder.cancel()
         seen["progress"] = progress
         seen["track"] = track
-        seen["armed_after"] = await first(tel.subscribe_armed())
+        seen["armed_after"] = await first(tel.subscribe_armed(), timeout_s=WAIT_S)
     return seen
 
 
