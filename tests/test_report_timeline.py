@@ -115,3 +115,21 @@ def test_a_run_cut_short_ends_where_its_logs_end_not_at_its_duration(tmp_path: P
     assert events("flown", 4.0) == [("mission end", 5.0, "mission over: landing")]
     assert events("cut", 60.0, interrupted="SIGTERM") == [("mission end", 6.02, "stopped: interrupted by SIGTERM")]
     assert events("unreached", 60.0) == []  # the logs end before the mission would have: no end is made up
+
+
+def test_battery_status_of_two_batteries_follows_the_first(tmp_path: Path) -> None:
+    """A vehicle without SYS_STATUS's battery reports two batteries: the timeline is battery 0's, not a mix."""
+    sub = apm.MAVLink(None, srcSystem=2, srcComponent=1)
+    cells = [4000, 4000, 4000] + [65535] * 7
+    out = []
+    for k in range(100):
+        t = k / 10
+        if k % 10 == 0:
+            out.append(rec(t, pack(sub, sub.heartbeat_encode(12, 3, 1, 19, 4, 3))))
+        out.append(rec(t, pack(sub, sub.battery_status_encode(0, 0, 0, 0, cells, -1, 0, 0, 90 - k // 4))))
+        out.append(rec(t, pack(sub, sub.battery_status_encode(1, 0, 0, 0, cells[:1] + [65535] * 9, -1, 0, 0, 40))))
+    (record,) = load_runs([write(tmp_path / "two-batteries.tlog", out)])
+    (tl,) = record.timelines.values()
+    assert len(tl.battery_t) == 100 and 40 not in tl.battery_pct.tolist()
+    assert tl.battery_pct[0] == 90 and tl.battery_pct[-1] == 90 - 99 // 4
+    assert tl.battery_v[0] == pytest.approx(12.0)

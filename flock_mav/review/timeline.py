@@ -3,7 +3,7 @@
 Read from any autopilot's telemetry (no dialect of ours needed): HEARTBEAT (mode and armed state, its
 mode names from pymavlink's tables for the vehicle type, as mavflightmodes prints them), the altitude
 above home from GLOBAL_POSITION_INT (else LOCAL_POSITION_NED), the battery from SYS_STATUS (else
-BATTERY_STATUS) and every STATUSTEXT. For each vehicle the log with most of its autopilot's
+BATTERY_STATUS, its lowest battery id) and every STATUSTEXT. For each vehicle the log with most of its autopilot's
 heartbeats is read (a vehicle's messages appear on several links of one run; this keeps one copy).
 """
 
@@ -151,6 +151,7 @@ def timelines_from_scans(scans: list[TlogScan], t0_us: int,
             tl.battery_v = np.where(b["voltage_battery"] == 65535, np.nan, b["voltage_battery"] / 1000.0)
         elif (b := mine("BATTERY_STATUS")) is not None and (b["battery_remaining"] >= 0).any():
             b = b[b["battery_remaining"] >= 0]
+            b = b[b["id"] == b["id"].min()]  # one battery: the first, as SYS_STATUS reports it
             tl.battery_t = (b["t_us"] - t0_us) / 1e6
             tl.battery_pct = b["battery_remaining"].astype(np.float64)
             cells = b["voltages"].astype(np.float64)
