@@ -1,183 +1,105 @@
-"""Bounded exhaustive search over k-bounded SSYNC schedules for the worst "unchanged Looks" figure.
+"""Bounded exhaustive search: every schedule of up to `depth` choices, worst figure, state hashing.
 
-Sans-IO: robots are the algorithm's pure `step` on a shared frame (frames differ by translations
-only; the engine's replay checks the figure in its own frames). A state is the robots' positions,
-memories, the k-bound ledger and the figure's running counters; a round activates a non-empty
-subset of the robots that the k-bound allows, every Move complete (no early stop: a restriction of
-the search, stated in its report). Depth-first to `depth` rounds; a state met again at the same
-depth with no better figure so far is not expanded twice (state hashing).
-
-The figure: for an observer i and another robot j, the number of i's Looks in a row at which j
-stood where i had last seen it (Algorithm 1's counter for j, in i's eyes), maximised over i, j and
-the run; and the false suspicions (nobody crashes, so every suspicion is false).
+Depth-first over `model.choices`; the figure is read at every node (a prefix of a schedule is a
+schedule), so the worst is over all schedules of at most `depth` choices. A state met again with
+as many choices left and a worst-so-far no better is not expanded again (its futures were seen).
 """
 
 from __future__ import annotations
 
-import dataclasses
-import hashlib
-import itertools
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
-
-from flock_mav import algorithms
-from flock_mav.algorithms.base import Snapshot
 from flock_mav.errors import ParameterError
-from flock_mav.geometry import EPS_M
-from flock_mav.schedule.events import LOOK, MOVE, ScheduleEvent
-from flock_mav.schedule.rounds import MOVE_SPAN
+from flock_mav.search.figures import Tracker
+from flock_mav.search.model import Spec, State, apply, choices, finished, initial_state
 
 
 @dataclass
 class SearchResult:
-    """The worst schedule found (rounds of robot subsets) and what the search covered."""
+    """The worst schedule found and what the search covered."""
 
-    worst_unchanged_looks: int
-    worst_rounds: list[tuple[int, ...]]
+    figure: str
+    worst: float | int
+    worst_state: State | None
     false_suspicions: int
+    first_false_suspicion: State | None
     nodes: int
     pruned: int
     depth: int
     exhaustive: bool = True
-    first_false_suspicion: list[tuple[int, ...]] | None = None
+    method: str = "exhaustive"
     notes: list[str] = field(default_factory=list)
 
-
-def allowed_subsets(counts: np.ndarray, k: int) -> list[tuple[int, ...]]:
-    """Non-empty subsets S whose Looks keep Definition 8: for every i and j in S (j != i), j's Looks
-    since i's last Look stay <= k after this round's."""
-    n = len(counts)
-    out = []
-    for size in range(1, n + 1):
-        for s in itertools.combinations(range(n), size):
-            ok = all(counts[i, j] + 1 <= k for i in range(n) for j in s if j != i)
-            if ok:
-                out.append(s)
-    return out
+    def describe(self) -> dict[str, Any]:
+        """Plain figures for printing and JSON."""
+        w = self.worst_state
+        f = self.first_false_suspicion
+        return {"figure": self.figure, "worst": self.worst, "method": self.method, "exhaustive": self.exhaustive,
+                "nodes": self.nodes, "pruned": self.pruned, "depth": self.depth,
+                "false_suspicions": self.false_suspicions,
+                "first_false_suspicion": None if f is None else f.tracker.first_false,
+                "worst_choices": [] if w is None else [list(c) if len(c) > 1 else [c[0]] for c in w.choices],
+                "notes": self.notes}
 
 
-def _digest(value: Any, h: Any) -> None:
-    if value is None:
-        h.update(b"N")
-    elif dataclasses.is_dataclass(value) and not isinstance(value, type):
-        for f in dataclasses.fields(value):
-            _digest(getattr(value, f.name), h)
-    elif isinstance(value, tuple):
-        h.update(b"T%d" % len(value))
-        for x in value:
-            _digest(x, h)
-    elif isinstance(value, np.ndarray):
-        h.update(repr(value.shape).encode())
-        h.update(np.ascontiguousarray(value).tobytes())
-    else:
-        h.update(repr(value).encode())
+class Best:
+    """The worst node so far, and the first one with a false suspicion."""
+
+    def __init__(self, spec: Spec, figure: str) -> None:
+        self.spec, self.figure = spec, figure
+        self.state: State | None = None
+        self.value = float("-inf")
+        self.shown: float | int = 0
+        self.false_state: State | None = None
+        self.false_suspicions = 0
+
+    def offer(self, s: State) -> None:
+        """Keep s if it is worse than the worst so far (ties: the shorter schedule, met first)."""
+        done = finished(self.spec, s) if self.figure == "closest" else s
+        if self.state is None or done.tracker.value > self.value:
+            self.state, self.value, self.shown = s, done.tracker.value, done.tracker.shown()
+        if s.tracker.false_suspicions > self.false_suspicions:
+            self.false_suspicions = s.tracker.false_suspicions
+            if self.false_state is None:
+                self.false_state = s
+
+    def result(self, nodes: int, pruned: int, depth: int, exhaustive: bool, method: str) -> SearchResult:
+        """The search's result."""
+        w = self.state
+        return SearchResult(self.figure, self.shown, w, self.false_suspicions, self.false_state,
+                            nodes, pruned, depth, exhaustive, method)
 
 
-def state_key(pos: np.ndarray, memories: list[Any], counts: np.ndarray, runs: np.ndarray) -> bytes:
-    """A hash of everything the future of a run depends on."""
-    h = hashlib.blake2b(digest_size=16)
-    h.update(pos.tobytes())
-    for m in memories:
-        _digest(m, h)
-    h.update(counts.tobytes())
-    h.update(runs.tobytes())
-    return h.digest()
-
-
-def search(algorithm: str, start: np.ndarray, k: int, depth: int, params: Any = None,
-           max_nodes: int = 200_000) -> SearchResult:
-    """Every k-bounded SSYNC schedule of `depth` rounds from `start` (bounded by max_nodes)."""
-    if depth < 1 or k < 1:
-        raise ParameterError("depth/k", "need depth >= 1 and k >= 1", (depth, k))
-    alg = algorithms.get(algorithm)
-    if params is None:
-        fields = alg.Params.__dataclass_fields__
-        kw = {key: v for key, v in (("k", k), ("model", "ssync")) if key in fields}
-        params = alg.Params(**kw)
-    start = np.asarray(start, dtype=np.float64)
-    n = len(start)
-    alg.check(params, n, 0)
-    res = SearchResult(0, [], 0, 0, 0, depth)
-    seen: dict[tuple[bytes, int], int] = {}
-
-    def visit(pos, mems, last_seen, counts, runs, best, suspicions, rounds) -> None:
-        if res.nodes >= max_nodes:
-            res.exhaustive = False
-            return
-        res.nodes += 1
-        if best > res.worst_unchanged_looks:
-            res.worst_unchanged_looks, res.worst_rounds = best, list(rounds)
-        if suspicions > res.false_suspicions:
-            res.false_suspicions = suspicions
-            if res.first_false_suspicion is None:
-                res.first_false_suspicion = list(rounds)
-        left = depth - len(rounds)
+def search(spec: Spec, figure: str, depth: int, max_nodes: int = 200_000) -> SearchResult:
+    """Every schedule of up to `depth` choices from the spec's start (stops after max_nodes states)."""
+    if depth < 1 or max_nodes < 1:
+        raise ParameterError("depth/max_nodes", "need depth >= 1 and max_nodes >= 1", (depth, max_nodes))
+    best = Best(spec, figure)
+    seen: dict[tuple[bytes, int], float] = {}
+    nodes = pruned = 0
+    complete = True
+    root = initial_state(spec, tracker_for(spec, figure))
+    stack: list[State] = [root]
+    while stack:
+        s = stack.pop()
+        if nodes >= max_nodes:
+            complete = False
+            break
+        nodes += 1
+        best.offer(s)
+        left = depth - len(s.choices)
         if left == 0:
-            return
-        key = (state_key(pos, mems, counts, runs), left)
-        if seen.get(key, -1) >= best:
-            res.pruned += 1
-            return
-        seen[key] = best
-        for s in allowed_subsets(counts, k):
-            new_pos, new_mems = pos.copy(), list(mems)
-            new_seen, new_runs = list(last_seen), runs.copy()
-            sus = suspicions
-            for i in s:
-                out = alg.step(Snapshot(pos, pos[i].copy()), mems[i], params)
-                new_mems[i] = out.memory
-                new_pos[i] = out.destination
-                if out.report is not None and out.report.suspected is not None:
-                    sus += len(out.report.suspected)
-                prev = last_seen[i]
-                for j in range(n):
-                    if j == i:
-                        continue
-                    same = prev is not None and bool(np.all(np.abs(pos[j] - prev[j]) <= EPS_M))
-                    new_runs[i, j] = new_runs[i, j] + 1 if same else 0
-                new_seen[i] = pos.copy()
-            new_counts = counts.copy()
-            for i in range(n):
-                for j in s:
-                    if j != i:
-                        new_counts[i, j] += 1
-            for i in s:
-                new_counts[i, :] = 0
-            visit(new_pos, new_mems, new_seen, new_counts, new_runs, max(best, int(new_runs.max())), sus,
-                  (*rounds, s))
-
-    visit(start.copy(), [alg.initial_memory(params) for _ in range(n)], [None] * n,
-          np.zeros((n, n), dtype=np.int64), np.zeros((n, n), dtype=np.int64), 0, 0, ())
-    return res
-
-
-def schedule_of(rounds: list[tuple[int, ...]]) -> list[ScheduleEvent]:
-    """The engine schedule of a list of rounds (round r at t = r, as the SSYNC scheduler times it)."""
-    events: list[ScheduleEvent] = []
-    for r, s in enumerate(rounds):
-        t = float(r)
-        events += [ScheduleEvent(t, LOOK, i) for i in s]
-        events += [ScheduleEvent(t, MOVE, i, t + MOVE_SPAN, 1.0) for i in s]
-    return events
-
-
-def unchanged_looks(events: list[dict[str, Any]], n: int) -> int:
-    """The figure from an engine trace: the longest run of an observer's Looks at which another
-    robot stood where the observer had last seen it (global positions)."""
-    last: dict[int, np.ndarray] = {}
-    runs = np.zeros((n, n), dtype=np.int64)
-    best = 0
-    for e in events:
-        if e.get("event") != "look":
             continue
-        i, pos = e["robot"], np.asarray(e["positions"], dtype=np.float64)
-        prev = last.get(i)
-        for j in range(n):
-            if j != i:
-                same = prev is not None and bool(np.all(np.abs(pos[j] - prev[j]) <= EPS_M))
-                runs[i, j] = runs[i, j] + 1 if same else 0
-        best = max(best, int(runs.max()))
-        last[i] = pos
-    return best
+        key = (s.key(), left)
+        if seen.get(key, float("-inf")) >= s.tracker.value:
+            pruned += 1
+            continue
+        seen[key] = s.tracker.value
+        stack.extend(apply(spec, s, c) for c in reversed(choices(spec, s)))
+    return best.result(nodes, pruned, depth, complete, "exhaustive")
+
+
+def tracker_for(spec: Spec, figure: str) -> Tracker:
+    """A fresh tracker of `figure` for the spec's robots and formation."""
+    return Tracker(figure, spec.n, float(getattr(spec.params, "d_m", 1.0)), float(getattr(spec.params, "eps_r_m", 0.2)))
