@@ -125,8 +125,9 @@ def run(args: argparse.Namespace) -> int:
     same = True
     if state is not None:
         head = rp.header(state, meta)["search"]
-        tracker, summary = rp.replay(rp.engine_config(head, spec.params, list(state.events), state.crash_faults),
-                                     args.figure)
+        tracker, result = rp.replay(rp.engine_config(head, spec.params, list(state.events), state.crash_faults),
+                                    args.figure)
+        summary = result.summary
         out["replayed"] = tracker.shown()
         out["replayed_realized_k"] = summary["realized_k"]
         out["replayed_false_suspicions"] = tracker.false_suspicions
@@ -159,7 +160,8 @@ def _replay_file(args: argparse.Namespace) -> int:
     from flock_mav import algorithms
 
     params = params_from_mapping(algorithms.get(head["algorithm"]).Params, head["params"], where="header.params")
-    tracker, summary = rp.replay(rp.engine_config(head, params, events, crashes), head["figure"])
+    tracker, result = rp.replay(rp.engine_config(head, params, events, crashes), head["figure"])
+    summary = result.summary
     out = {"figure": head["figure"], "recorded": head["worst"], "replayed": tracker.shown(),
            "replayed_false_suspicions": tracker.false_suspicions, "replayed_realized_k": summary["realized_k"],
            "replay_matches": _same(tracker.shown(), head["worst"]),
@@ -190,6 +192,8 @@ def _text(out: dict[str, Any], res: SearchResult) -> str:
              f"({out['layout']}), depth {res.depth}: {res.method}, {scope}; {res.nodes} states, {res.pruned} met again",
              f"worst {res.figure}: {res.worst} (replayed in the engine: {out.get('replayed')}, realized k "
              f"{out.get('replayed_realized_k')}); false suspicions: {res.false_suspicions}"]
+    if res.figure == "latency":
+        lines.append(f"most Computes of an observer since the crash without suspecting it: {res.undetected}")
     if res.first_false_suspicion is not None:
         lines.append(f"first false suspicion (observer, its Look, suspected): "
                      f"{res.first_false_suspicion.tracker.first_false}")

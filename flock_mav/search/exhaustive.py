@@ -29,6 +29,8 @@ class SearchResult:
     depth: int
     exhaustive: bool = True
     method: str = "exhaustive"
+    undetected: int = 0
+    """latency: most Computes of an observer since a crash that did not suspect the crashed robot."""
     notes: list[str] = field(default_factory=list)
 
     def describe(self) -> dict[str, Any]:
@@ -37,7 +39,7 @@ class SearchResult:
         f = self.first_false_suspicion
         return {"figure": self.figure, "worst": self.worst, "method": self.method, "exhaustive": self.exhaustive,
                 "nodes": self.nodes, "pruned": self.pruned, "depth": self.depth,
-                "false_suspicions": self.false_suspicions,
+                "false_suspicions": self.false_suspicions, "undetected": self.undetected,
                 "first_false_suspicion": None if f is None else f.tracker.first_false,
                 "worst_choices": [] if w is None else [list(c) if len(c) > 1 else [c[0]] for c in w.choices],
                 "notes": self.notes}
@@ -53,12 +55,14 @@ class Best:
         self.shown: float | int = 0
         self.false_state: State | None = None
         self.false_suspicions = 0
+        self.undetected = 0
 
     def offer(self, s: State) -> None:
         """Keep s if it is worse than the worst so far (ties: the shorter schedule, met first)."""
         done = finished(self.spec, s) if self.figure == "closest" else s
         if self.state is None or done.tracker.value > self.value:
             self.state, self.value, self.shown = s, done.tracker.value, done.tracker.shown()
+        self.undetected = max(self.undetected, s.tracker.undetected)
         if s.tracker.false_suspicions > self.false_suspicions:
             self.false_suspicions = s.tracker.false_suspicions
             if self.false_state is None:
@@ -68,7 +72,7 @@ class Best:
         """The search's result."""
         w = self.state
         return SearchResult(self.figure, self.shown, w, self.false_suspicions, self.false_state,
-                            nodes, pruned, depth, exhaustive, method)
+                            nodes, pruned, depth, exhaustive, method, undetected=self.undetected)
 
 
 def search(spec: Spec, figure: str, depth: int, max_nodes: int = 200_000) -> SearchResult:

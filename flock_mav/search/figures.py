@@ -6,8 +6,9 @@ feeds it an engine trace's events, so a replayed schedule's figure is computed b
 - `unchanged`: a live robot's unchanged Looks: the longest run of an observer's consecutive Looks at
   which another, live robot stood where the observer had last seen it (Algorithm 1's counter c + 1).
 - `latency`: detection latency of a crash: the observer's Looks from its first Look after the crash
-  up to the one whose Compute suspects the crashed robot (as `metrics/ft_claims.py` counts it); an
-  observer that has not suspected it yet counts its Looks since the crash (the latency is at least that).
+  up to the one whose Compute suspects the crashed robot (as `metrics/ft_claims.py` counts it). Computes
+  since the crash that did not suspect it are kept too (`undetected`: the latency will exceed them;
+  above the detector's threshold + 1 they would break completeness), and guide the beam.
 - `d-distance`: Definition 10's D between the live robots and F_T's polygon led by the agreed leader
   (the live robot ranked first at the start, Algorithm 2), at each Look; the largest.
 - `closest`: the closest approach of two robots over continuous time (maximised as its negative).
@@ -52,6 +53,7 @@ class Tracker:
         self.runs = np.zeros((n, n), dtype=np.int64)
         self.crash_a0 = np.full((n, n), NO_CRASH, dtype=np.int64)  # [crashed, observer]: its Looks before
         self.latency = np.zeros((n, n), dtype=np.int64)  # 0: not detected yet
+        self.missed = np.zeros((n, n), dtype=np.int64)  # Computes since the crash not suspecting it
         self.order: np.ndarray = np.arange(n)
         self.since_crash = NO_CRASH
         self.min_sep = math.inf
@@ -61,7 +63,7 @@ class Tracker:
         """An independent copy."""
         c = Tracker.__new__(Tracker)
         c.__dict__.update(self.__dict__)
-        for name in ("activations", "last_seen", "runs", "crash_a0", "latency"):
+        for name in ("activations", "last_seen", "runs", "crash_a0", "latency", "missed"):
             setattr(c, name, getattr(self, name).copy())
         return c
 
@@ -70,7 +72,8 @@ class Tracker:
         if self.figure == "unchanged":
             return self.last_seen.tobytes() + self.runs.tobytes()
         if self.figure == "latency":
-            return self.activations.tobytes() + self.crash_a0.tobytes() + (self.latency > 0).tobytes()
+            return (self.activations.tobytes() + self.crash_a0.tobytes() + (self.latency > 0).tobytes()
+                    + self.missed.tobytes())
         if self.figure == "reform":
             return b"%d" % self.since_crash
         return b""
@@ -85,9 +88,13 @@ class Tracker:
         if self.figure == "unchanged":
             return float(self.runs.max(initial=0))
         if self.figure == "latency":
-            pend = np.where((self.crash_a0 >= 0) & (self.latency == 0), self.activations[None, :] - self.crash_a0, 0)
-            return float(pend.max(initial=0))
+            return float(self.undetected)
         return 0.0
+
+    @property
+    def undetected(self) -> int:
+        """Most Computes of one observer since a crash that did not suspect the crashed robot (yet)."""
+        return int(np.where(self.latency == 0, self.missed, 0).max(initial=0))
 
     def shown(self) -> float | int:
         """The figure in its own unit: Looks, metres."""
@@ -117,8 +124,6 @@ class Tracker:
             self.last_seen[i] = now
             live = ~crashed
             self.best = max(self.best, float(self.runs[i, live].max(initial=0)))
-        elif self.figure == "latency":
-            self.best = max(self.best, self.potential())
         elif self.figure in ("d-distance", "reform"):
             order = [r for r in self.order if not crashed[r]]
             pts = now[order]
@@ -133,6 +138,12 @@ class Tracker:
 
     def report(self, i: int, activation: int, suspected: Iterable[int | None]) -> None:
         """Robot i's Compute for its Look number `activation` suspected these robots."""
+        suspected = list(suspected)
+        if self.figure == "latency":
+            after = (self.crash_a0[:, i] != NO_CRASH) & (activation > self.crash_a0[:, i]) & (self.latency[:, i] == 0)
+            for c in np.flatnonzero(after):
+                if int(c) not in suspected:
+                    self.missed[c, i] += 1
         for j in suspected:
             if j is None:
                 continue

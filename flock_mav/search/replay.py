@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from flock_mav.lcm.config import CrashFault, EngineConfig
+from flock_mav.lcm.engine import RunResult
 from flock_mav.lcm.engine import run as run_engine
 from flock_mav.schedule.events import LOOK, ScheduleEvent
 from flock_mav.search.figures import Tracker, from_trace
@@ -60,13 +61,13 @@ def engine_config(head: dict[str, Any], params: Any, events: list[ScheduleEvent]
                         frame_offset_m=float(head["frame_offset_m"]), delta_m=float(head["delta_m"]))
 
 
-def replay(cfg: EngineConfig, figure: str) -> tuple[Tracker, dict[str, Any]]:
+def replay(cfg: EngineConfig, figure: str) -> tuple[Tracker, RunResult]:
     """Run the engine on the schedule and measure the figure from its trace."""
     out = run_engine(cfg)
     p = cfg.params
     tr = from_trace(figure, out.events, cfg.n, np.asarray(cfg.start), out.summary,
                     float(getattr(p, "d_m", 1.0)), float(getattr(p, "eps_r_m", 0.2)))
-    return tr, out.summary
+    return tr, out
 
 
 def lcm_command(head: dict[str, Any], path: str, params_given: dict[str, Any]) -> str | None:
