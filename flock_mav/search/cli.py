@@ -7,12 +7,14 @@ latency, d-distance, closest, reform (flock_mav/search/figures.py); latency and 
 search crash one robot (--crash-robot to fix which). Methods: exhaustive (every schedule of up to
 --depth decisions, state hashing) or beam (guided: --width, --restarts, --search-seed; a lower
 bound). The worst schedule is replayed in the engine and its figure printed beside the search's;
---out writes it (JSON Lines, `flock-mav lcm --replay` reads it); --replay FILE replays such a file.
+--out writes it (JSON Lines, `flock-mav lcm --replay` reads it); --replay FILE replays such a file;
+--random N compares with N seeded random engine schedules of as many Looks (flock_mav/search/baseline.py).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 from typing import Any
 
@@ -25,6 +27,7 @@ from flock_mav.lcm.config import LAYOUTS
 from flock_mav.lcm.layouts import make_layout
 from flock_mav.schedule import MODELS
 from flock_mav.search import replay as rp
+from flock_mav.search.baseline import random_sweep
 from flock_mav.search.exhaustive import SearchResult, search
 from flock_mav.search.figures import CRASH_FIGURES, FIGURES
 from flock_mav.search.guided import beam_search
@@ -56,6 +59,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--restarts", type=int, default=4, help="beam: restarts (the later ones partly random)")
     p.add_argument("--search-seed", type=int, default=0, help="beam: seed of its random draws")
     p.add_argument("--max-nodes", type=int, default=200_000, help="stop (not exhaustive) after this many states")
+    p.add_argument("--random", type=int, default=0, metavar="N",
+                   help="also run N seeded random engine schedules as long as the worst one; print their worst")
     p.add_argument("--out", metavar="FILE", help="write the worst schedule here (JSON Lines)")
     p.add_argument("--replay", metavar="FILE", help="replay a schedule file written by --out and print its figure")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
@@ -133,6 +138,12 @@ def run(args: argparse.Namespace) -> int:
         out["replayed_false_suspicions"] = tracker.false_suspicions
         same = _same(out["replayed"], res.worst)
         out["replay_matches"] = same
+        if args.random > 0:
+            looks = sum(e.kind == "look" for e in state.events)
+            target = -float(res.worst) if args.figure == "closest" else float(res.worst)
+            sweep = random_sweep(spec, args.figure, looks, args.random, target, args.search_seed,
+                                 crash=args.figure in CRASH_FIGURES)
+            out["random"] = dataclasses.asdict(sweep)
         if args.out:
             rp.write(args.out, state, meta)
             out["out"] = args.out
@@ -197,6 +208,11 @@ def _text(out: dict[str, Any], res: SearchResult) -> str:
     if res.first_false_suspicion is not None:
         lines.append(f"first false suspicion (observer, its Look, suspected): "
                      f"{res.first_false_suspicion.tracker.first_false}")
+    if "random" in out:
+        r = out["random"]
+        lines.append(f"random sweep: {r['runs']} seeded engine runs of {r['looks']} Looks: worst {res.figure} "
+                     f"{r['worst']}, {r['reached']} reached the search's worst; false suspicions "
+                     f"{r['false_suspicions']}")
     lines.append(f"worst schedule's decisions: {out['worst_choices']}")
     lines += [f"note: {n}" for n in res.notes]
     if out.get("out"):
