@@ -2,7 +2,8 @@
 
 Each run uses the engine's random scheduler of the same model and k (its seed varies, so do the
 frames; ASYNC Moves stop early with its default probability), from the searched start, for as many
-Looks as the searched schedule has; crash figures crash one allowed robot before a random Look.
+Looks as a searched schedule can have (`cli.sweep_looks`); crash figures crash one allowed robot
+before a random Look.
 The figure is measured from the trace by the search's own tracker.
 """
 

@@ -60,7 +60,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--search-seed", type=int, default=0, help="beam: seed of its random draws")
     p.add_argument("--max-nodes", type=int, default=200_000, help="stop (not exhaustive) after this many states")
     p.add_argument("--random", type=int, default=0, metavar="N",
-                   help="also run N seeded random engine schedules as long as the worst one; print their worst")
+                   help="also run N seeded random engine schedules with as many Looks as a searched one can have "
+                        "(at least the worst one's); print their worst")
     p.add_argument("--out", metavar="FILE", help="write the worst schedule here (JSON Lines)")
     p.add_argument("--replay", metavar="FILE", help="replay a schedule file written by --out and print its figure")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
@@ -139,7 +140,7 @@ def run(args: argparse.Namespace) -> int:
         same = _same(out["replayed"], res.worst)
         out["replay_matches"] = same
         if args.random > 0:
-            looks = sum(e.kind == "look" for e in state.events)
+            looks = max(sum(e.kind == "look" for e in state.events), sweep_looks(spec, args.depth))
             target = -float(res.worst) if args.figure == "closest" else float(res.worst)
             sweep = random_sweep(spec, args.figure, looks, args.random, target, args.search_seed,
                                  crash=args.figure in CRASH_FIGURES)
@@ -153,6 +154,12 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(_text(out, res))
     return 0 if same else 1
+
+
+def sweep_looks(spec: Spec, depth: int) -> int:
+    """Looks a searched schedule of `depth` decisions can have: n a round (fsync, ssync); in async a
+    Look and a Move per cycle, so (depth + n) / 2."""
+    return depth * spec.n if spec.model != "async" else (depth + spec.n) // 2
 
 
 def _meta(args: argparse.Namespace, spec: Spec, res: SearchResult, given: dict[str, str]) -> dict[str, Any]:
