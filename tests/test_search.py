@@ -1,10 +1,12 @@
 """`flock-mav search` (issue 18): k-bounded schedules searched in FSYNC, SSYNC and ASYNC for five figures."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+import flock_mav.lcm
 from flock_mav.cli import main
 from flock_mav.lcm.config import EngineConfig
 from flock_mav.lcm.engine import run as run_engine
@@ -148,3 +150,15 @@ def test_the_cli_d_distance_from_a_formed_start_in_async(tmp_path, capsys):
     assert res["replay_matches"] and res["worst"] > 0 and res["lcm_command"] is None
     assert main(["search", "--replay", str(out), "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["replay_matches"]
+
+
+def test_the_searched_thesis_detector_counterexample_replays(capsys):
+    path = Path(flock_mav.lcm.__file__).parent / "counterexamples" / "search-ft-async-thesis-detector-k1.jsonl"
+    assert main(["search", "--replay", str(path), "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["replayed_false_suspicions"] >= 1 and res["replayed_realized_k"] <= 1
+    head, events, crashes = rp.read(path)
+    assert len(events) == 7  # shorter than the hand-written one of docs/thesis-notes.md 4.1
+    sound = told_params("ft", 1, "async")  # the default detector: threshold 2k
+    tracker, _ = rp.replay(rp.engine_config(head, sound, events, crashes), "unchanged")
+    assert tracker.false_suspicions == 0

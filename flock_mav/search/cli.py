@@ -63,6 +63,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="also run N seeded random engine schedules with as many Looks as a searched one can have "
                         "(at least the worst one's); print their worst")
     p.add_argument("--out", metavar="FILE", help="write the worst schedule here (JSON Lines)")
+    p.add_argument("--out-false", metavar="FILE", help="write the first schedule with a false suspicion here")
     p.add_argument("--replay", metavar="FILE", help="replay a schedule file written by --out and print its figure")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
 
@@ -149,6 +150,10 @@ def run(args: argparse.Namespace) -> int:
             rp.write(args.out, state, meta)
             out["out"] = args.out
             out["lcm_command"] = rp.lcm_command(head, args.out, given)
+    first = res.first_false_suspicion
+    if args.out_false and first is not None:
+        rp.write(args.out_false, first, {**meta, "worst": first.tracker.shown()})
+        out["out_false"] = args.out_false
     if args.json:
         print(json.dumps(out, default=_plain))
     else:
