@@ -164,8 +164,9 @@ def initial_state(spec: Spec, tracker: Tracker) -> State:
     alg.check(spec.params, n, spec.crashes)
     start = np.asarray(spec.start, dtype=np.float64).copy()
     tracker.start(start)
+    mems = [None if alg.oblivious else alg.initial_memory(spec.params) for _ in range(n)]
     return State(0.0, start, start.copy(), np.zeros((n, 2)), np.zeros(n), np.zeros(n), np.zeros(n, dtype=np.int8),
-                 np.zeros(n, dtype=bool), [None if alg.oblivious else alg.initial_memory(spec.params)] * n,
+                 np.zeros(n, dtype=bool), mems,
                  [None] * n, np.zeros((n, n), dtype=np.int64), 0, spec.crashes, tracker)
 
 
