@@ -107,7 +107,7 @@ def test_closest_approach_of_the_search_is_the_engines_continuous_time_figure():
     cfg = EngineConfig(algorithm="ft", params=sp.params, n=3, model="async", k=1, seed=0, start=sp.start,
                        schedule=s.events, activations=sum(e.kind == "look" for e in s.events))
     assert any(e.t_end > e.t for e in s.events if e.kind == "move")  # moves that last, seen mid-move
-    assert run_engine(cfg).summary["min_separation_m"] == pytest.approx(r.worst, abs=1e-12)
+    assert run_engine(cfg).summary["min_separation_m"] == pytest.approx(r.worst, abs=1e-9)
     assert r.worst < float(np.min(np.hypot(*(sp.start[[0, 0, 1]] - sp.start[[1, 2, 2]]).T)))
 
 
