@@ -20,7 +20,7 @@ _COMMANDS: dict[str, tuple[str, str]] = {
     "run": ("flock_mav.mission.run_cmd", "fly a mission in SITL: simulator, agents, MAVSDK ground station"),
     "check": ("flock_mav.mission.check", "validate mission files (nothing is started)"),
     "stabilization-table": ("flock_mav.lcm.stabilization", "thesis ch. 6: self-stabilization, model x algorithm"),
-    "search": ("flock_mav.search.cli", "worst k-bounded SSYNC schedule, bounded exhaustive (issue 18)"),
+    "search": ("flock_mav.search.cli", "worst k-bounded schedule for a figure (exhaustive or beam search, replayable)"),
     "rotation-table": ("flock_mav.lcm.rotation_table", "thesis ch. 5: F_R's claims over seeded runs, per model"),
     "flocking-table": ("flock_mav.lcm.flocking_summary", "chapter 7 scenarios: algorithm x metric table over seeds"),
     "review": ("flock_mav.review.cli", "metrics, plots and a report from MAVLink logs or engine traces"),
