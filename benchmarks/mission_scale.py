@@ -1,17 +1,22 @@
 """How many agent processes one machine flies: N vehicles, each with its own F_T agent, 10 Hz.
 
-For N = 10, 30, 100 (free-running schedule at 10 Hz, real time), prints the real-time factor held,
-activations per second achieved against asked, and CPU and memory per agent process; then a
-lockstep run with 20 agents (sim seconds per wall second). Vehicles start hovering in GUIDED (the
-simulator's `--start hover`), so the figures are about flocking, not take-off.
+For N = 10, 30, 100, 150 (free-running schedule at 10 Hz, real time), prints each figure beside its
+target (issue 17): the real-time factor held, activations served (answered) against those the
+schedule asked, CPU per agent process (and per activation, which survives a loaded machine), the
+machine's CPU, memory per agent; then a lockstep run with 20 agents (sim seconds per wall second).
+Vehicles start hovering in GUIDED (the simulator's `--start hover`), so the figures are about
+flocking, not take-off. The free schedule restarts a vehicle's timer at each Look and Looks on the
+simulator's 50 Hz frames, so at rate_hz 10 and jitter 0.1 it asks for a Look every 110 ms on
+average (sim_vehicle.scheduler.free_mean_interval_s), 9.09 per second: that is what "asked" counts.
 
-    python benchmarks/mission_scale.py [--seconds 15] [--sizes 10,30,100]
+    python benchmarks/mission_scale.py [--seconds 15] [--sizes 10,30,100,150] [--profile DIR]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import tempfile
 import time
@@ -21,26 +26,51 @@ from flock_mav.mission.control import SimControl
 from flock_mav.mission.processes import Supervisor
 from flock_mav.procfs import cpu_s, rss_mb
 from flock_mav.protocol.link_security import write_key
+from sim_vehicle.config import SimConfig
+from sim_vehicle.scheduler import free_mean_interval_s
 
 RATE_HZ = 10.0
+JITTER = 0.1
+CORES = os.cpu_count() or 1
+SERVED_TARGET = 0.99
+"""Share of the activations the schedule asked that agents answered."""
+AGENT_CPU_TARGET = 0.01
+"""Of one core, per agent process, on average."""
+REALTIME_TARGET = 0.99
+MACHINE_CPU_TARGET = 0.9
+"""Agents and simulator together, as a share of all cores: "both cores not saturated"."""
+LOCKSTEP_AGENTS = 20
+LOCKSTEP_TARGET = 10.0
+"""Simulated seconds per wall second with LOCKSTEP_AGENTS agents."""
+
+
+def asked_interval_s() -> float:
+    """The free schedule's mean Look interval at RATE_HZ, JITTER, on the simulator's frames."""
+    return free_mean_interval_s(1.0 / RATE_HZ, JITTER, 1.0 / SimConfig.control_hz)
+
+
 def fly(n: int, seconds: float, lockstep: bool = False, telemetry: bool = False,
-        signed: bool = False) -> dict[str, float]:
+        signed: bool = False, profile: Path | None = None) -> dict[str, float]:
     """Start a simulator and n agents, let them flock `seconds` of wall time, measure, stop all.
 
     `signed`: every link signed with one key, SYSID_ENFORCE on (docs/security.md), as a signing-cost check.
 
     `telemetry`: the agents see their neighbours through the swarm radio's GLOBAL_POSITION_INT (10 Hz)
-    and Look at the simulator's FLOCK_LOOK (benchmarks/telemetry_scale.py)."""
+    and Look at the simulator's FLOCK_LOOK (benchmarks/telemetry_scale.py).
+
+    `profile`: a directory for cProfile statistics of the simulator and of agent 0 (written as they stop)."""
     sup = Supervisor()
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
         world = d / "world.toml"
         spacing = 6.0
         world.write_text(f'[vehicles]\ncount = {n}\nlayout = "grid"\nspacing_m = {spacing}\nstart = "hover"\n'
-                         f'[schedule]\nmodel = "free"\nrate_hz = {RATE_HZ}\njitter = 0.1\n'
+                         f'[schedule]\nmodel = "free"\nrate_hz = {RATE_HZ}\njitter = {JITTER}\n'
                          + (f'[perception]\nsource = "telemetry"\nlook = "scheduler"\nrate_hz = {RATE_HZ}\n'
                             if telemetry else ""))
-        argv = [sys.executable, "-m", "sim_vehicle", "--world", str(world), "--base-port", "0",
+        tag = f"{'lockstep' if lockstep else 'realtime'}-{n}"
+        prof = ([] if profile is None else ["-m", "cProfile", "-o", str(profile / f"sim-{tag}.prof")])
+        argv = [sys.executable, *prof, "-m", "sim_vehicle", "--world", str(world), "--base-port", "0",
                 "--ready-file", str(d / "ready.json")]
         argv += ["--lockstep"] if lockstep else ["--speedup", "1"]
         key = ["--signing-key", str(write_key(d / "signing.key"))] if signed else []
@@ -58,7 +88,9 @@ def fly(n: int, seconds: float, lockstep: bool = False, telemetry: bool = False,
                 sys.executable, "-m", "flock_mav.agent", "--connect", f"udpout:127.0.0.1:{v['companion_port']}",
                 "--algorithm", "ft", "--params-json", params, "--altitude", "10", "--sysid", str(v["sysid"]),
                 *(["--perception", "telemetry", "--swarm", f"udpout:127.0.0.1:{v['swarm_port']}"] if telemetry
-                  else []), *key],
+                  else []), *key,
+                *(["--profile", str(profile / f"agent-{tag}.prof")] if profile is not None and v["index"] == 0
+                  else [])],
                 d / f"agent{v['index']}.log") for v in ready["vehicles"]]
             control = SimControl(int(ready["control_port"]))
             t_start = time.monotonic()
@@ -78,10 +110,14 @@ def fly(n: int, seconds: float, lockstep: bool = False, telemetry: bool = False,
             rss = [rss_mb(a.popen.pid) for a in agents]
             sim_t = s1["t_s"] - s0["t_s"]
             acts = s1["activations"] - s0["activations"]
+            answers = s1["answers"] - s0["answers"]
             control.close()
             return {
                 "n": n, "wall_s": wall, "startup_s": startup_s, "realtime_factor": sim_t / wall,
-                "activations_per_s": acts / wall, "asked_per_s": n * RATE_HZ * sim_t / wall,
+                "activations_per_s": acts / wall, "answers_per_s": answers / wall,
+                "asked_per_s": n * sim_t / asked_interval_s() / wall, "nominal_per_s": n * RATE_HZ * sim_t / wall,
+                "cpu_ms_per_answer": 1000 * sum(cpu) / answers if answers else float("nan"),
+                "stragglers": s1["stragglers"] - s0["stragglers"], "load_avg": os.getloadavg()[0],
                 "fixes_per_s": n * (n - 1) * RATE_HZ * sim_t / wall if telemetry else 0.0,
                 "agent_cpu_share": sum(cpu) / len(cpu) / wall, "agent_rss_mb": sum(rss) / len(rss),
                 "sim_cpu_share": (cpu_s(sim.popen.pid) - sim_cpu0) / wall, "resends": s1["resends"] - s0["resends"],
@@ -90,28 +126,64 @@ def fly(n: int, seconds: float, lockstep: bool = False, telemetry: bool = False,
             sup.stop_all()
 
 
+def verdict(ok: bool) -> str:
+    """OK or MISS."""
+    return "OK" if ok else "MISS"
+
+
+def report(r: dict[str, float], label: str) -> None:
+    """Each figure of one real-time run beside its target."""
+    served = r["answers_per_s"] / r["asked_per_s"]
+    machine = (r["agent_cpu_share"] * r["n"] + r["sim_cpu_share"]) / CORES
+    rows = [
+        ("real-time factor", f">= {REALTIME_TARGET:.2f}x", f"{r['realtime_factor']:.3f}x",
+         r["realtime_factor"] >= REALTIME_TARGET),
+        ("activations served / asked", f">= {100 * SERVED_TARGET:.0f} %",
+         f"{100 * served:.1f} % ({r['answers_per_s']:.1f} of {r['asked_per_s']:.1f}/s; sent "
+         f"{r['activations_per_s']:.1f}/s; n x rate_hz would be {r['nominal_per_s']:.1f}/s)",
+         served >= SERVED_TARGET),
+        ("CPU per agent process", f"<= {100 * AGENT_CPU_TARGET:.1f} % of a core",
+         f"{100 * r['agent_cpu_share']:.2f} %", r["agent_cpu_share"] <= AGENT_CPU_TARGET),
+        ("agent CPU per activation", f"<= {1000 * AGENT_CPU_TARGET * asked_interval_s():.2f} ms",
+         f"{r['cpu_ms_per_answer']:.3f} ms", r["cpu_ms_per_answer"] <= 1000 * AGENT_CPU_TARGET * asked_interval_s()),
+        ("machine CPU (agents + sim)", f"<= {100 * MACHINE_CPU_TARGET:.0f} % of {CORES} cores",
+         f"{100 * machine:.0f} % (sim {100 * r['sim_cpu_share']:.0f} % of a core)", machine <= MACHINE_CPU_TARGET),
+        ("memory per agent (RSS)", "measured", f"{r['agent_rss_mb']:.1f} MB", True),
+    ]
+    print(f"N = {r['n']} ({label}; load average {r['load_avg']:.2f} at the start, start-up {r['startup_s']:.1f} s, "
+          f"stragglers {r['stragglers']}, resends {r['resends']})")
+    for name, target, measured, ok in rows:
+        print(f"  {name:<28} target {target:<22} measured {measured}  {verdict(ok) if target != 'measured' else ''}")
+    sys.stdout.flush()
+
+
 def main() -> None:
+    """Print each run's figures beside their targets."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seconds", type=float, default=15.0)
-    p.add_argument("--sizes", default="10,30,100")
+    p.add_argument("--sizes", default="10,30,100,150")
     p.add_argument("--signing", action="store_true", help="each size unsigned then signed (the signing cost); "
                    "no lockstep run")
+    p.add_argument("--lockstep-only", action="store_true", help="only the lockstep run")
+    p.add_argument("--profile", type=Path, metavar="DIR",
+                   help="write cProfile statistics of the simulator and of agent 0 of each run into DIR")
     args = p.parse_args()
-    print(f"{'N':>4} {'links':>9} {'real-time':>10} {'act/s':>8} {'asked/s':>8} {'agent CPU':>10} {'agent RSS':>10} "
-          f"{'sim CPU':>8} {'start-up':>9}")
+    if args.profile is not None:
+        args.profile.mkdir(parents=True, exist_ok=True)
     modes = (False, True) if args.signing else (False,)
-    for n, signed in ((int(x), s) for x in args.sizes.split(",") for s in modes):
-        r = fly(n, args.seconds, signed=signed)
-        print(f"{n:>4} {'signed' if signed else 'unsigned':>9} {r['realtime_factor']:>9.2f}x "
-              f"{r['activations_per_s']:>8.1f} {r['asked_per_s']:>8.1f} "
-              f"{100 * r['agent_cpu_share']:>9.1f}% {r['agent_rss_mb']:>8.1f}MB {100 * r['sim_cpu_share']:>7.1f}% "
-              f"{r['startup_s']:>8.1f}s",
-              flush=True)
+    sizes = [] if args.lockstep_only else [int(x) for x in args.sizes.split(",")]
+    for n, signed in ((n, s) for n in sizes for s in modes):
+        report(fly(n, args.seconds, signed=signed, profile=args.profile), "signed" if signed else "unsigned")
     if args.signing:
         return
-    r = fly(20, args.seconds, lockstep=True)
-    print(f"lockstep, 20 agents: {r['realtime_factor']:.2f} sim s per wall s, "
-          f"{r['activations_per_s']:.1f} activations/s, agent CPU {100 * r['agent_cpu_share']:.1f}% each")
+    r = fly(LOCKSTEP_AGENTS, args.seconds, lockstep=True, profile=args.profile)
+    print(f"lockstep, {LOCKSTEP_AGENTS} agents (load average {r['load_avg']:.2f})\n"
+          f"  {'sim s per wall s':<28} target >= {LOCKSTEP_TARGET:<19.1f} measured {r['realtime_factor']:.2f}  "
+          f"{verdict(r['realtime_factor'] >= LOCKSTEP_TARGET)}\n"
+          f"  {'activations served / sent':<28} target {'all':<22} measured {r['answers_per_s']:.1f} of "
+          f"{r['activations_per_s']:.1f}/s (stragglers {r['stragglers']})\n"
+          f"  {'agent CPU per activation':<28} target {'measured':<22} measured {r['cpu_ms_per_answer']:.3f} ms "
+          f"({100 * r['agent_cpu_share']:.1f} % of a core each, sim {100 * r['sim_cpu_share']:.0f} %)", flush=True)
 
 
 if __name__ == "__main__":

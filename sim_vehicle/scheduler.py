@@ -7,7 +7,10 @@ unchanged (the same Look), so a lost datagram does not turn into an activation w
 the algorithms cannot tell from a crash; after `answer_timeout_s` of wall time it is a straggler.
 Both are wall time because an agent computes in wall time, whatever the sim clock does. Schedules:
 
-- free: each vehicle on its own timer (rate_hz, jittered), whatever the others do;
+- free: each vehicle on its own timer (rate_hz, jittered), whatever the others do. The timer restarts
+  at each Look and a Look happens on the first frame at or after it, so every interval is at least
+  the drawn period (what the k-bound rests on, docs/thesis-notes.md) and the mean rate is below
+  rate_hz: `free_mean_interval_s` gives it (110 ms at 10 Hz, jitter 0.1, 50 Hz frames: 9.09 Hz);
 - fsync / ssync: rounds; the round's robots Look at its start and the next round starts once all
   of them have ended their moves. Which robots form a round comes from flock_mav.schedule;
 - async: one Look at a time, at rate_hz per vehicle on average: a seeded draw among the idle
@@ -20,6 +23,7 @@ The realized k is measured from the Looks that really happened (flock_mav.schedu
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -161,6 +165,21 @@ class CycleTracker:
     def realized_k(self) -> int:
         """The realized k of the Looks so far."""
         return self.k_meter.value()
+
+
+def free_mean_interval_s(period_s: float, jitter: float, frame_s: float) -> float:
+    """The free schedule's mean Look interval for a vehicle of period `period_s`: the period times
+    (1 + jitter v), v uniform in [-1, 1], rounded up to a whole number of frames."""
+    lo, hi = period_s * (1.0 - jitter), period_s * (1.0 + jitter)
+    if hi - lo <= 0.0:
+        return math.ceil(lo / frame_s - 1e-9) * frame_s
+    total = 0.0
+    k = max(1, math.ceil(lo / frame_s - 1e-9))
+    while (k - 1) * frame_s < hi:
+        share = (min(hi, k * frame_s) - max(lo, (k - 1) * frame_s)) / (hi - lo)
+        total += max(0.0, share) * k * frame_s
+        k += 1
+    return total
 
 
 class FreeSchedule:

@@ -103,7 +103,7 @@ class Simulation:
         self.paused = config.start_paused
         self._stop = False
         self._signals = StopSignals()
-        self.counts = {"collisions": 0, "crashes": 0, "activations": 0, "stragglers": 0}
+        self.counts = {"collisions": 0, "crashes": 0, "activations": 0, "answers": 0, "stragglers": 0}
         self._wall0 = time.monotonic()
         self._sim0_us = 0
         self.lag_resets = 0
@@ -291,6 +291,8 @@ class Simulation:
                 self.counts["crashes"] += 1
             elif ev.kind == mavlink.FLOCK_EVENT_ACTIVATION:
                 self.counts["activations"] += 1
+            elif ev.kind == mavlink.FLOCK_EVENT_ANSWER:
+                self.counts["answers"] += 1
             elif ev.kind == mavlink.FLOCK_EVENT_STRAGGLER:
                 self.counts["stragglers"] += 1
         if self.truth is not None:

@@ -8,10 +8,13 @@ import pytest
 
 from flock_mav import algorithms
 from flock_mav.agent.core import (
+    AUTOPILOT_STREAMS,
+    MAV_CMD_SET_MESSAGE_INTERVAL,
     MAV_FRAME_LOCAL_NED,
     MAV_STATE_ACTIVE,
     MAV_STATE_STANDBY,
     POSITION_ONLY_TYPE_MASK,
+    STREAM_OFF,
     AgentConfig,
     AgentCore,
     memory_digest,
@@ -57,9 +60,14 @@ def _snapshot_parts(sid, own, robots, obstacles=None):
     return _frames(*msgs)
 
 
+def _streams_off(o):
+    return o.name == "COMMAND_LONG" and o.fields["command"] == MAV_CMD_SET_MESSAGE_INTERVAL and \
+        o.fields["param2"] == STREAM_OFF
+
+
 def _sent(core, msg, now):
-    """What the core answers to `msg`, its HEARTBEATs left out (they are tested on their own)."""
-    return [o for o in core.receive(msg, now) if o.name != "HEARTBEAT"]
+    """What the core answers to `msg`, its HEARTBEATs and stream requests left out (tested on their own)."""
+    return [o for o in core.receive(msg, now) if o.name != "HEARTBEAT" and not _streams_off(o)]
 
 
 def _flying_core(name="move-right", params=None, **cfg):
@@ -68,6 +76,23 @@ def _flying_core(name="move-right", params=None, **cfg):
     for m in (_heartbeat(), _local(-10.0), _origin()):
         core.receive(m, 0.0)
     return core
+
+
+def test_the_agent_turns_off_the_streams_it_does_not_read_when_it_hears_its_vehicle_and_again_after_a_loss():
+    alg = algorithms.get("move-right")
+    core = AgentCore(alg, alg.Params(), AgentConfig(altitude_m=10.0))
+    first = [o for o in core.receive(_heartbeat(), 0.0) if _streams_off(o)]
+    off = {int(o.fields["param1"]) for o in first}
+    names = {mavlink.mavlink_map[i].msgname for i in off}
+    assert names == set(AUTOPILOT_STREAMS) and "LOCAL_POSITION_NED" not in names  # read: its altitude
+    assert all(o.fields["target_system"] == SYSID for o in first)
+    assert not [o for o in core.receive(_local(-10.0), 0.5) if _streams_off(o)]  # once per link up
+    core.tick(10.0)  # nothing heard for 9.5 s: the link is lost
+    assert len([o for o in core.receive(_heartbeat(), 10.5) if _streams_off(o)]) == len(first)
+    tele = AgentCore(alg, alg.Params(), AgentConfig(altitude_m=10.0, perception="telemetry"))
+    kept = {mavlink.mavlink_map[int(o.fields["param1"])].msgname
+            for o in tele.receive(_heartbeat(), 0.0) if _streams_off(o)}
+    assert kept == set(AUTOPILOT_STREAMS) - {"GLOBAL_POSITION_INT"}  # telemetry reads it (its clock)
 
 
 def test_no_setpoint_until_armed_guided_and_at_altitude():
@@ -223,7 +248,7 @@ def test_memory_digest_tells_memories_apart():
 def test_heartbeat_when_activity_changes_and_at_one_hertz_of_the_vehicles_clock():
     alg = algorithms.get("move-right")
     core = AgentCore(alg, alg.Params(), AgentConfig(altitude_m=10.0))
-    assert [o.name for o in core.receive(_heartbeat(), 0.0)] == []
+    assert [o.name for o in core.receive(_heartbeat(), 0.0) if not _streams_off(o)] == []
     hb = [o for o in core.receive(_local(-10.0), 0.0) if o.name == "HEARTBEAT"]
     assert hb and hb[0].fields["system_status"] == MAV_STATE_ACTIVE  # just became able to flock
     times = _frames(*(mavlink.MAVLink_system_time_message(0, t) for t in (400, 900, 1100, 1600, 2150)))

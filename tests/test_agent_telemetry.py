@@ -140,7 +140,8 @@ def test_sensor_perception_ignores_look_messages_and_swarm_fixes():
 
 def test_telemetry_asks_its_vehicle_for_local_position_ned_at_20_hz_and_its_home_once():
     core, _ = _core()
-    cmds = [o for m in _vehicle(1000) for o in core.receive(m, 0.0) if o.name == "COMMAND_LONG"]
+    cmds = [o for m in _vehicle(1000) for o in core.receive(m, 0.0) if o.name == "COMMAND_LONG"
+            and o.fields["param2"] != -1]  # streams turned off: tests/test_agent_core.py
     assert [c.fields["command"] for c in cmds] == [511, 512]
     assert cmds[0].fields["param1"] == 32 and cmds[0].fields["param2"] == pytest.approx(50_000)
     assert cmds[1].fields["param1"] == 242

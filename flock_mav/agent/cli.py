@@ -54,6 +54,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    "mode 600 (the key is its SHA-256, as MAVProxy's `signing setup`); needs udpout: or udpin:")
     p.add_argument("--log", help="append JSON Lines status records to this file")
     p.add_argument("--duration", type=float, help="stop after this many wall seconds")
+    p.add_argument("--profile", metavar="FILE", help="write cProfile statistics of the run to FILE when the agent "
+                   "stops (read with `python -m pstats FILE`)")
 
 
 def parse_path(text: str) -> tuple[tuple[float, float], ...]:
@@ -162,6 +164,16 @@ def run(args: argparse.Namespace) -> int:
 
     core = build_core(args)
     key = read_key(args.signing_key) if args.signing_key else None
-    last = AgentProcess(core, args.connect, args.log, swarm=args.swarm, signing_key=key).run(args.duration)
+    agent = AgentProcess(core, args.connect, args.log, swarm=args.swarm, signing_key=key)
+    if args.profile:
+        import cProfile
+
+        profiler = cProfile.Profile()
+        try:
+            last = profiler.runcall(agent.run, args.duration)
+        finally:
+            profiler.dump_stats(args.profile)
+    else:
+        last = agent.run(args.duration)
     write_line(status_line(last))
     return 0

@@ -5,8 +5,10 @@ datagram from any other source; `udpin:HOST:PORT` listens and connects to the fi
 frame passes the security layer. Every datagram is judged by flock_mav/protocol/link_security.py
 (signature, the vehicle's system id) before it is decoded, and every frame sent is signed there
 on a signed link. The object looks like a mavutil connection to the shell: `mav`, `recv_msg()`,
-`port`, `close()`. The agent's swarm channel (telemetry perception) uses it too, connected to the
-simulator's swarm port (or pairing with the first radio that sends to a `udpin:` one).
+`port`, `close()`. Given the ids it `reads`, it decodes only those frames and counts the others by id
+(`skipped`), undecoded (flock_mav/protocol/peek.py). The agent's swarm channel (telemetry
+perception) uses it too, connected to the simulator's swarm port (or pairing with the first radio
+that sends to a `udpin:` one).
 """
 
 from __future__ import annotations
@@ -15,12 +17,14 @@ import contextlib
 import socket
 import time
 from collections import deque
+from collections.abc import Collection
 from typing import Any
 
 from flock_mav.errors import ParameterError
 from flock_mav.protocol import codec
 from flock_mav.protocol.dialect import mavlink
 from flock_mav.protocol.link_security import COMPANION_LINK_ID, LinkSecurity, SysidPolicy
+from flock_mav.protocol.peek import decode_wanted
 
 SCHEMES = ("udpout", "udpin")
 
@@ -38,9 +42,11 @@ class CompanionLink:
     """A connected UDP socket to one vehicle, with its security (signing, accepted system id)."""
 
     def __init__(self, connect: str, source_system: int, source_component: int, key: bytes | None,
-                 vehicle_sysid: int | None, link_id: int = COMPANION_LINK_ID, require_signed: bool = True) -> None:
+                 vehicle_sysid: int | None, link_id: int = COMPANION_LINK_ID, require_signed: bool = True,
+                 reads: Collection[int] | None = None) -> None:
         """vehicle_sysid None: frames of any system id (the swarm channel: every neighbour's);
-        require_signed False: sign what leaves but take unsigned frames (the radio's fixes are not signed)."""
+        require_signed False: sign what leaves but take unsigned frames (the radio's fixes are not signed);
+        reads: the message ids to decode (None: all)."""
         scheme, host, port = parse_address(connect)
         policy = SysidPolicy(enforce=vehicle_sysid is not None, my_gcs=vehicle_sysid or 255, own_sysid=vehicle_sysid)
         self.security = LinkSecurity(key, link_id, policy, time.time, pin=True, max_peers=1,
@@ -57,6 +63,9 @@ class CompanionLink:
         self.mav.robust_parsing = True
         self._inbox: deque[Any] = deque()
         self.bad_frames = 0
+        self._reads = None if reads is None else frozenset(reads)
+        self.skipped: dict[int, int] = {}
+        """Frames passed over undecoded, by message id."""
 
     def write(self, buf: bytes) -> None:
         """Send one packed frame (pymavlink's `mav.send` calls this), signed on a signed link."""
@@ -80,7 +89,12 @@ class CompanionLink:
             if not self.connected:
                 self.sock.connect(source)  # paired: from now on the kernel drops every other sender
                 self.connected = True
-            msgs, bad = codec.decode_datagram(self.mav, verdict.data)
+            if self._reads is None:
+                msgs, bad = codec.decode_datagram(self.mav, verdict.data)
+            else:
+                msgs, bad, skipped = decode_wanted(self.mav, verdict.data, self._reads)
+                for mid in skipped:
+                    self.skipped[mid] = self.skipped.get(mid, 0) + 1
             self.bad_frames += bad
             self._inbox.extend(msgs)
         return self._inbox.popleft()

@@ -28,6 +28,7 @@ from flock_mav.protocol.frames import ned_to_thesis, thesis_to_ned
 from flock_mav.protocol.geodesy import GeoPoint, TangentPlane
 from flock_mav.protocol.identity import AGENT_COMPID, AUTOPILOT_COMPID
 from flock_mav.protocol.modes import CopterMode
+from flock_mav.protocol.peek import ids_of
 from flock_mav.protocol.snapshot import Assembler, WireSnapshot
 from flock_mav.schedule.rate_bound import AGENT_CLOCK_HZ, LookRateMonitor
 
@@ -51,9 +52,23 @@ PERCEPTIONS = ("sensor", "telemetry")
 LOOK_TRIGGERS = ("scheduler", "own-clock")
 MAV_CMD_SET_MESSAGE_INTERVAL = 511
 MAV_CMD_REQUEST_MESSAGE = 512
+STREAM_OFF = -1.0
+"""SET_MESSAGE_INTERVAL's interval that turns a stream off."""
 OWN_POSITION_HZ = AGENT_CLOCK_HZ
 """With telemetry perception the agent asks its vehicle for LOCAL_POSITION_NED at this rate: its own
 position at a Look, and its clock (the vehicle's time_boot_ms), are then at most 50 ms old."""
+COMPANION_READS = ("HEARTBEAT", "LOCAL_POSITION_NED", "HOME_POSITION", "GPS_GLOBAL_ORIGIN", "SYSTEM_TIME",
+                   "FLOCK_SNAPSHOT", "FLOCK_LOOK", "FLOCK_AGENT_FAULT")
+"""What `receive` reads from the vehicle (with telemetry perception GLOBAL_POSITION_INT too): the
+shell decodes only these (flock_mav/protocol/peek.py)."""
+TELEMETRY_READS = ("GLOBAL_POSITION_INT",)
+SWARM_READS = ("GLOBAL_POSITION_INT", "LOCAL_POSITION_NED", "HEARTBEAT")
+"""What `receive_swarm` reads from the swarm channel."""
+AUTOPILOT_STREAMS = ("SYS_STATUS", "GPS_RAW_INT", "EXTENDED_SYS_STATE", "GLOBAL_POSITION_INT",
+                     "POSITION_TARGET_LOCAL_NED", "ATTITUDE", "VFR_HUD", "MISSION_CURRENT")
+"""Messages an autopilot streams by default (ArduPilot's SRx_ groups, the simulator's telemetry.py):
+those the agent does not read it turns off on its link (SET_MESSAGE_INTERVAL -1) once it hears the
+vehicle, as companion computers do; a frame still arriving is passed over undecoded."""
 START_WAIT_S = 30.0
 """own-clock: the longest an agent waits for its neighbours to reach mission altitude before Looking."""
 OWN_CLOCK_STEP_S = 1.0 / OWN_POSITION_HZ
@@ -251,9 +266,10 @@ class AgentCore:
         if src_sys != self.sysid or src_comp != AUTOPILOT_COMPID:
             return []
         self.last_heard_s = now_s
+        out: list[Outgoing] = []
         if not self.link_up:
             self.link_up = True
-        out: list[Outgoing] = []
+            out.extend(self._streams_off())  # again after a link loss: a rebooted autopilot forgot
         if kind == "HEARTBEAT":
             self.armed = bool(msg.base_mode & MAV_MODE_FLAG_SAFETY_ARMED)
             self.mode = int(msg.custom_mode)
@@ -331,6 +347,18 @@ class AgentCore:
         elif kind == "HEARTBEAT" and msg.get_srcComponent() == AGENT_COMPID:
             self.table.add_agent_heartbeat(msg.get_srcSystem(), int(msg.system_status) == MAV_STATE_ACTIVE)
         return self._look_if_due() if self.telemetry else []
+
+    def reads(self) -> tuple[str, ...]:
+        """The messages `receive` reads from the vehicle's link: every other one may go undecoded."""
+        return COMPANION_READS + (TELEMETRY_READS if self.telemetry else ())
+
+    def _streams_off(self) -> list[Outgoing]:
+        """SET_MESSAGE_INTERVAL -1 (off) for each autopilot stream the agent does not read."""
+        if self.sysid is None:
+            return []
+        reads = self.reads()
+        return [self._command(MAV_CMD_SET_MESSAGE_INTERVAL, float(msg_id(name)), STREAM_OFF)
+                for name in AUTOPILOT_STREAMS if name not in reads]
 
     def _ask_own_position(self) -> list[Outgoing]:
         """Once: LOCAL_POSITION_NED at OWN_POSITION_HZ, and HOME_POSITION now (it streams at 0.2 Hz)."""
@@ -573,6 +601,12 @@ class AgentCore:
                                                           "part_index": i, "part_count": parts,
                                                           "count": len(chunk)}))
         return out
+
+
+def msg_id(name: str) -> int:
+    """The message id of `name` in our dialect."""
+    (mid,) = ids_of((name,))
+    return mid
 
 
 def place_obstacle(spec: dict[str, Any], plane: TangentPlane) -> Obstacle:

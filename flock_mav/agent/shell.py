@@ -21,11 +21,12 @@ from pathlib import Path
 from typing import IO, Any
 
 from flock_mav.agent.companion_link import SCHEMES, CompanionLink
-from flock_mav.agent.core import AgentCore, Outgoing
+from flock_mav.agent.core import SWARM_READS, AgentCore, Outgoing
 from flock_mav.errors import ParameterError
 from flock_mav.protocol.dialect import mavutil_connection
 from flock_mav.protocol.identity import AGENT_COMPID
 from flock_mav.protocol.link_security import SWARM_LINK_ID
+from flock_mav.protocol.peek import ids_of, name_of
 from flock_mav.signals import StopSignals
 
 DEFAULT_SYSID = 1
@@ -48,7 +49,8 @@ class AgentProcess:
         self.connect = connect
         self.conn: Any
         if connect.partition(":")[0] in SCHEMES:  # a connected socket through the link-security layer
-            self.conn = CompanionLink(connect, core.sysid or DEFAULT_SYSID, AGENT_COMPID, signing_key, core.sysid)
+            self.conn = CompanionLink(connect, core.sysid or DEFAULT_SYSID, AGENT_COMPID, signing_key, core.sysid,
+                                      reads=ids_of(core.reads()))
         elif signing_key is not None:
             raise ParameterError("--signing-key", f"needs --connect {' or '.join(SCHEMES)}:HOST:PORT", connect)
         else:
@@ -58,7 +60,7 @@ class AgentProcess:
         self.swarm_conn: Any = None
         if swarm is not None and swarm.partition(":")[0] in SCHEMES:  # connected: only that radio's fixes arrive
             self.swarm_conn = CompanionLink(swarm, core.sysid or DEFAULT_SYSID, AGENT_COMPID, signing_key, None,
-                                            SWARM_LINK_ID)
+                                            SWARM_LINK_ID, reads=ids_of(SWARM_READS))
         elif swarm is not None:  # a neighbour's fixes are common-dialect messages; ours decodes them (and is loaded)
             self.swarm_conn = mavutil_connection(swarm, source_system=core.sysid or DEFAULT_SYSID,
                                                  source_component=AGENT_COMPID)
@@ -135,13 +137,20 @@ class AgentProcess:
         finally:
             stops.restore()
             self._write_notes()  # a Look's note left when the vehicle went quiet (a crash) is not lost
-            last = self._record("stop", reason=self.stop_reason, received=self.received)
+            last = self._record("stop", reason=self.stop_reason, received=self._received())
             if self.log is not None:
                 self.log.close()
             self.conn.close()
             if self.swarm_conn is not None:
                 self.swarm_conn.close()
         return last
+
+    def _received(self) -> dict[str, int]:
+        """Messages heard on the vehicle's link by name: those decoded and those passed over."""
+        out = dict(self.received)
+        for mid, count in getattr(self.conn, "skipped", {}).items():
+            out[name_of(mid)] = out.get(name_of(mid), 0) + count
+        return out
 
     def _write_notes(self) -> None:
         """Every note the core left (faults, Looks, rate warnings) as a log record, in order."""
