@@ -44,6 +44,21 @@ LOCKSTEP_TARGET = 10.0
 """Simulated seconds per wall second with LOCKSTEP_AGENTS agents."""
 
 
+def pss_mb(pid: int) -> float:
+    """Proportional set size of `pid`, MB: its resident pages, each shared page split among its sharers
+    (what one more agent really costs the machine; RSS counts the shared libraries whole)."""
+    for line in Path(f"/proc/{pid}/smaps_rollup").read_text().splitlines():
+        if line.startswith("Pss:"):
+            return int(line.split()[1]) * 1024 / 1e6
+    return float("nan")
+
+
+def machine_busy_s() -> float:
+    """CPU seconds all cores have spent busy since boot (/proc/stat: everything but idle and iowait)."""
+    fields = [int(x) for x in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
+    return (sum(fields) - fields[3] - fields[4]) / os.sysconf("SC_CLK_TCK")
+
+
 def asked_interval_s() -> float:
     """The free schedule's mean Look interval at RATE_HZ, JITTER, on the simulator's frames."""
     return free_mean_interval_s(1.0 / RATE_HZ, JITTER, 1.0 / SimConfig.control_hz)
@@ -103,11 +118,15 @@ def fly(n: int, seconds: float, lockstep: bool = False, telemetry: bool = False,
             s0, w0 = control.request("status"), time.monotonic()
             cpu0 = {a.popen.pid: cpu_s(a.popen.pid) for a in agents}
             sim_cpu0 = cpu_s(sim.popen.pid)
+            busy0 = machine_busy_s()
             time.sleep(seconds)
             s1, w1 = control.request("status"), time.monotonic()
+            busy = machine_busy_s() - busy0
             wall = w1 - w0
             cpu = [cpu_s(a.popen.pid) - cpu0[a.popen.pid] for a in agents]
+            sim_cpu = cpu_s(sim.popen.pid) - sim_cpu0
             rss = [rss_mb(a.popen.pid) for a in agents]
+            pss = [pss_mb(a.popen.pid) for a in agents]
             sim_t = s1["t_s"] - s0["t_s"]
             acts = s1["activations"] - s0["activations"]
             answers = s1["answers"] - s0["answers"]
@@ -117,10 +136,12 @@ def fly(n: int, seconds: float, lockstep: bool = False, telemetry: bool = False,
                 "activations_per_s": acts / wall, "answers_per_s": answers / wall,
                 "asked_per_s": n * sim_t / asked_interval_s() / wall, "nominal_per_s": n * RATE_HZ * sim_t / wall,
                 "cpu_ms_per_answer": 1000 * sum(cpu) / answers if answers else float("nan"),
-                "stragglers": s1["stragglers"] - s0["stragglers"], "load_avg": os.getloadavg()[0],
+                "stragglers": s1["stragglers"] - s0["stragglers"],
                 "fixes_per_s": n * (n - 1) * RATE_HZ * sim_t / wall if telemetry else 0.0,
                 "agent_cpu_share": sum(cpu) / len(cpu) / wall, "agent_rss_mb": sum(rss) / len(rss),
-                "sim_cpu_share": (cpu_s(sim.popen.pid) - sim_cpu0) / wall, "resends": s1["resends"] - s0["resends"],
+                "agent_pss_mb": sum(pss) / len(pss),
+                "sim_cpu_share": sim_cpu / wall,
+                "other_cpu_share": (busy - sum(cpu) - sim_cpu) / wall, "resends": s1["resends"] - s0["resends"],
             }
         finally:
             sup.stop_all()
@@ -148,9 +169,10 @@ def report(r: dict[str, float], label: str) -> None:
          f"{r['cpu_ms_per_answer']:.3f} ms", r["cpu_ms_per_answer"] <= 1000 * AGENT_CPU_TARGET * asked_interval_s()),
         ("machine CPU (agents + sim)", f"<= {100 * MACHINE_CPU_TARGET:.0f} % of {CORES} cores",
          f"{100 * machine:.0f} % (sim {100 * r['sim_cpu_share']:.0f} % of a core)", machine <= MACHINE_CPU_TARGET),
-        ("memory per agent (RSS)", "measured", f"{r['agent_rss_mb']:.1f} MB", True),
+        ("memory per agent", "measured", f"RSS {r['agent_rss_mb']:.1f} MB, PSS {r['agent_pss_mb']:.1f} MB", True),
     ]
-    print(f"N = {r['n']} ({label}; load average {r['load_avg']:.2f} at the start, start-up {r['startup_s']:.1f} s, "
+    print(f"N = {r['n']} ({label}; other processes used {100 * r['other_cpu_share']:.0f} % of a core meanwhile, "
+          f"start-up {r['startup_s']:.1f} s, "
           f"stragglers {r['stragglers']}, resends {r['resends']})")
     for name, target, measured, ok in rows:
         print(f"  {name:<28} target {target:<22} measured {measured}  {verdict(ok) if target != 'measured' else ''}")
@@ -177,7 +199,7 @@ def main() -> None:
     if args.signing:
         return
     r = fly(LOCKSTEP_AGENTS, args.seconds, lockstep=True, profile=args.profile)
-    print(f"lockstep, {LOCKSTEP_AGENTS} agents (load average {r['load_avg']:.2f})\n"
+    print(f"lockstep, {LOCKSTEP_AGENTS} agents (other processes used {100 * r['other_cpu_share']:.0f} % of a core)\n"
           f"  {'sim s per wall s':<28} target >= {LOCKSTEP_TARGET:<19.1f} measured {r['realtime_factor']:.2f}  "
           f"{verdict(r['realtime_factor'] >= LOCKSTEP_TARGET)}\n"
           f"  {'activations served / sent':<28} target {'all':<22} measured {r['answers_per_s']:.1f} of "

@@ -31,8 +31,10 @@ from flock_mav.signals import StopSignals
 
 DEFAULT_SYSID = 1
 """Our source system until the vehicle's HEARTBEAT tells its own (ArduPilot's default SYSID_THISMAV)."""
-POLL_S = 0.05
 TICK_S = 1.0
+"""The agent's own period (HEARTBEAT, link supervision, status record); between ticks it sleeps until
+a datagram or a stop signal wakes it (the select below watches both), so an idle agent wakes once a
+second rather than polling."""
 MAX_SWARM_PER_POLL = 1000
 
 
@@ -127,8 +129,9 @@ class AgentProcess:
                 if msg is None:
                     ports = [self.conn.port, stops.fileno()] + (
                         [self.swarm_conn.port] if self.swarm_conn is not None else [])
+                    wake = next_tick if duration_s is None else min(next_tick, t0 + duration_s)
                     with contextlib.suppress(InterruptedError, OSError, ValueError):
-                        select.select(ports, [], [], POLL_S)
+                        select.select(ports, [], [], max(0.0, wake - time.monotonic()))
                     continue
                 self.received[msg.get_type()] = self.received.get(msg.get_type(), 0) + 1
                 for out in self.core.receive(msg, time.monotonic()):
