@@ -137,6 +137,9 @@ def fly(n: int, seconds: float, lockstep: bool = False, telemetry: bool = False,
                 "asked_per_s": n * sim_t / asked_interval_s() / wall, "nominal_per_s": n * RATE_HZ * sim_t / wall,
                 "cpu_ms_per_answer": 1000 * sum(cpu) / answers if answers else float("nan"),
                 "stragglers": s1["stragglers"] - s0["stragglers"],
+                "frames": round((s1["t_s"] - s0["t_s"]) * SimConfig.control_hz),
+                "lockstep_step_s": s1["lockstep_step_s"] - s0["lockstep_step_s"],
+                "lockstep_wait_s": s1["lockstep_wait_s"] - s0["lockstep_wait_s"],
                 "fixes_per_s": n * (n - 1) * RATE_HZ * sim_t / wall if telemetry else 0.0,
                 "agent_cpu_share": sum(cpu) / len(cpu) / wall, "agent_rss_mb": sum(rss) / len(rss),
                 "agent_pss_mb": sum(pss) / len(pss),
@@ -205,7 +208,15 @@ def main() -> None:
           f"  {'activations served / sent':<28} target {'all':<22} measured {r['answers_per_s']:.1f} of "
           f"{r['activations_per_s']:.1f}/s (stragglers {r['stragglers']})\n"
           f"  {'agent CPU per activation':<28} target {'measured':<22} measured {r['cpu_ms_per_answer']:.3f} ms "
-          f"({100 * r['agent_cpu_share']:.1f} % of a core each, sim {100 * r['sim_cpu_share']:.0f} %)", flush=True)
+          f"({100 * r['agent_cpu_share']:.1f} % of a core each, sim {100 * r['sim_cpu_share']:.0f} %)\n"
+          f"  {'a frame, wall':<28} target {'<= 2.0 ms':<22} measured {1000 * r['wall_s'] / r['frames']:.2f} ms: "
+          f"its own work {1000 * r['lockstep_step_s'] / r['frames']:.2f} ms, waiting for answers "
+          f"{1000 * r['lockstep_wait_s'] / r['frames']:.2f} ms, the rest (answers handled, events, control) "
+          f"{1000 * (r['wall_s'] - r['lockstep_step_s'] - r['lockstep_wait_s']) / r['frames']:.2f} ms\n"
+          f"  {'CPU per simulated second':<28} target {'<= ' + str(CORES / LOCKSTEP_TARGET) + ' s (cores / 10)':<22} "
+          f"measured {(r['agent_cpu_share'] * LOCKSTEP_AGENTS + r['sim_cpu_share']) / r['realtime_factor']:.3f} s "
+          f"(agents {r['agent_cpu_share'] * LOCKSTEP_AGENTS / r['realtime_factor']:.3f}, "
+          f"sim {r['sim_cpu_share'] / r['realtime_factor']:.3f})", flush=True)
 
 
 if __name__ == "__main__":

@@ -107,6 +107,8 @@ class Simulation:
         self._wall0 = time.monotonic()
         self._sim0_us = 0
         self.lag_resets = 0
+        self.lockstep_s = [0.0, 0.0]
+        """Lockstep: wall seconds in the frames' own work (core.step) and in waiting for answers."""
         self.started_wall = time.monotonic()
 
     # ---- set-up -------------------------------------------------------------------------------
@@ -265,9 +267,15 @@ class Simulation:
         for i, link in list(self._delayed):
             for d in self.ports[i][link].poll():
                 self._datagram(i, link, d)
-        core.step(time.monotonic(), lockstep=self.config.lockstep)
         if self.config.lockstep:
+            t0 = time.perf_counter()
+            core.step(time.monotonic(), lockstep=True)
+            t1 = time.perf_counter()
             self._wait_for_answers()
+            self.lockstep_s[0] += t1 - t0
+            self.lockstep_s[1] += time.perf_counter() - t1
+        else:
+            core.step(time.monotonic())
         self._drain_events()
         if self.control is not None:
             self.control.tick(core.now_us, self._clock_info)
@@ -496,6 +504,8 @@ class Simulation:
             "schedule": self.config.schedule.model,
             "bad_frames": core.bad_frames,
             "lag_resets": self.lag_resets,
+            "lockstep_step_s": self.lockstep_s[0],
+            "lockstep_wait_s": self.lockstep_s[1],
             "messages_in": core.messages_in,
             "control_clients_dropped": self.control.dropped if self.control is not None else 0,
             "log_errors": [w.error for w in self._all_writers() if w.error],
