@@ -1,7 +1,8 @@
 """Where one F_T agent's activation goes: in process (decode, core, F_T step, beliefs, encode) and live.
 
-In process (CPU time, which a loaded machine barely changes): an AgentCore fed FLOCK_SNAPSHOT frames of n robots (a 6 m grid, as mission_scale's
-fleet, drifting a little between Looks), each phase timed. Live: one `flock-mav agent` process
+In process (CPU time, which a loaded machine barely changes): an AgentCore fed FLOCK_SNAPSHOT
+frames of n robots (a 6 m grid, as mission_scale's fleet, drifting a little between Looks), each
+phase timed. Live: one `flock-mav agent` process
 driven by this script as its vehicle over UDP, each snapshot answered before the next is sent
 (a lockstep frame's round trip), with the agent's CPU from procfs. The lockstep target (10 sim s
 per wall s with 20 agents at 10 Hz) leaves about 2 cores / 1,818 activations = 1.1 ms of CPU per

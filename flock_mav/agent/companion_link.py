@@ -17,7 +17,7 @@ import contextlib
 import socket
 import time
 from collections import deque
-from collections.abc import Collection
+from collections.abc import Collection, Iterator
 from typing import Any
 
 from flock_mav.errors import ParameterError
@@ -27,6 +27,8 @@ from flock_mav.protocol.link_security import COMPANION_LINK_ID, LinkSecurity, Sy
 from flock_mav.protocol.peek import decode_wanted
 
 SCHEMES = ("udpout", "udpin")
+MAX_BATCH_BYTES = 1400
+"""A batch of frames (`batch`) leaves in datagrams of at most this much (one Ethernet MTU, less headers)."""
 
 
 def parse_address(connect: str) -> tuple[str, str, int]:
@@ -64,15 +66,42 @@ class CompanionLink:
         self._inbox: deque[Any] = deque()
         self.bad_frames = 0
         self._reads = None if reads is None else frozenset(reads)
+        self._held: list[bytes] | None = None
         self.skipped: dict[int, int] = {}
         """Frames passed over undecoded, by message id."""
 
     def write(self, buf: bytes) -> None:
-        """Send one packed frame (pymavlink's `mav.send` calls this), signed on a signed link."""
+        """Send one packed frame (pymavlink's `mav.send` calls this), signed on a signed link; inside
+        `batch`, held for the batch's datagram."""
         if not self.connected:
             return  # udpin: nobody paired yet, nobody to send to
+        frame = self.security.outbound(bytes(buf))
+        if self._held is not None:
+            self._held.append(frame)
+            return
+        self._send(frame)
+
+    def _send(self, data: bytes) -> None:
         with contextlib.suppress(OSError):  # the vehicle is not there (yet): UDP drops it, so do we
-            self.sock.send(self.security.outbound(bytes(buf)))
+            self.sock.send(data)
+
+    @contextlib.contextmanager
+    def batch(self) -> Iterator[None]:
+        """Frames written inside leave together, in order, in as few datagrams as MAX_BATCH_BYTES allows
+        (an activation's answer: its setpoint first, then its beliefs): one wake-up of the vehicle."""
+        self._held = []
+        try:
+            yield
+        finally:
+            held, self._held = self._held, None
+            out = b""
+            for frame in held:
+                if out and len(out) + len(frame) > MAX_BATCH_BYTES:
+                    self._send(out)
+                    out = b""
+                out += frame
+            if out:
+                self._send(out)
 
     def recv_msg(self) -> Any:
         """The next message that passed the security layer, or None if none is waiting."""

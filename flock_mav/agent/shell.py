@@ -77,6 +77,16 @@ class AgentProcess:
         msg = getattr(mav, out.name.lower() + "_encode")(**out.fields)
         mav.send(msg)
 
+    def _send_all(self, outs: list[Outgoing]) -> None:
+        """Send what the core answered, in one datagram where the link can (CompanionLink.batch)."""
+        if len(outs) > 1 and isinstance(self.conn, CompanionLink):
+            with self.conn.batch():
+                for out in outs:
+                    self._send(out)
+        else:
+            for out in outs:
+                self._send(out)
+
     def _record(self, event: str, **extra: Any) -> dict[str, Any]:
         core = self.core
         if event == "look":  # one per Look: kept short
@@ -134,8 +144,7 @@ class AgentProcess:
                         select.select(ports, [], [], max(0.0, wake - time.monotonic()))
                     continue
                 self.received[msg.get_type()] = self.received.get(msg.get_type(), 0) + 1
-                for out in self.core.receive(msg, time.monotonic()):
-                    self._send(out)
+                self._send_all(self.core.receive(msg, time.monotonic()))
                 self._write_notes()
         finally:
             stops.restore()
@@ -170,8 +179,7 @@ class AgentProcess:
             if msg is None:
                 return
             self.swarm_received += 1
-            for out in self.core.receive_swarm(msg):
-                self._send(out)
+            self._send_all(self.core.receive_swarm(msg))
 
 
 def status_line(rec: dict[str, Any]) -> str:
