@@ -10,7 +10,7 @@ import pytest
 from flock_mav.protocol.dialect import mavlink as M
 from flock_mav.schedule import realized_k
 from sim_vehicle.config import Schedule, SimConfig
-from sim_vehicle.scheduler import AWAITING, IDLE
+from sim_vehicle.scheduler import AWAITING, IDLE, free_mean_interval_s
 from sim_vehicle.testing import CoreHarness, InProcessAgents
 
 
@@ -253,3 +253,20 @@ def test_arrive_share_is_checked():
     with pytest.raises(ParameterError) as err:
         SimConfig(count=1, schedule=Schedule(arrive_share=1.0))
     assert "arrive_share" in str(err.value)
+
+
+def test_the_free_schedules_mean_interval_is_the_drawn_period_rounded_up_to_a_frame():
+    """At 10 Hz with jitter 0.1 on 50 Hz frames every interval is 100 or 120 ms: 9.09 Looks a second."""
+    assert free_mean_interval_s(0.1, 0.1, 0.02) == pytest.approx(0.110)
+    assert free_mean_interval_s(0.1, 0.0, 0.02) == pytest.approx(0.100)
+    assert free_mean_interval_s(0.25, 0.0, 0.02) == pytest.approx(0.26)
+    draws = np.random.default_rng(1).uniform(0.9 * 0.23, 1.1 * 0.23, 200_000)
+    assert free_mean_interval_s(0.23, 0.1, 0.02) == pytest.approx((np.ceil(draws / 0.02) * 0.02).mean(), rel=1e-3)
+    h, agents = _world("free", n=4, rate_hz=10.0, jitter=0.1)
+    agents.run(30.0)
+    per = defaultdict(list)
+    for t, i in _looks(h):
+        per[i].append(t)
+    gaps = np.concatenate([np.diff(ts) for ts in per.values()])
+    assert set(np.round(gaps, 3)) <= {0.1, 0.12}
+    assert gaps.mean() == pytest.approx(free_mean_interval_s(0.1, 0.1, 1 / SimConfig.control_hz), rel=0.03)
