@@ -21,17 +21,20 @@ from pathlib import Path
 from typing import IO, Any
 
 from flock_mav.agent.companion_link import SCHEMES, CompanionLink
-from flock_mav.agent.core import AgentCore, Outgoing
+from flock_mav.agent.core import SWARM_READS, AgentCore, Outgoing
 from flock_mav.errors import ParameterError
 from flock_mav.protocol.dialect import mavutil_connection
 from flock_mav.protocol.identity import AGENT_COMPID
 from flock_mav.protocol.link_security import SWARM_LINK_ID
+from flock_mav.protocol.peek import ids_of, name_of
 from flock_mav.signals import StopSignals
 
 DEFAULT_SYSID = 1
 """Our source system until the vehicle's HEARTBEAT tells its own (ArduPilot's default SYSID_THISMAV)."""
-POLL_S = 0.05
 TICK_S = 1.0
+"""The agent's own period (HEARTBEAT, link supervision, status record); between ticks it sleeps until
+a datagram or a stop signal wakes it (the select below watches both), so an idle agent wakes once a
+second rather than polling."""
 MAX_SWARM_PER_POLL = 1000
 
 
@@ -48,7 +51,8 @@ class AgentProcess:
         self.connect = connect
         self.conn: Any
         if connect.partition(":")[0] in SCHEMES:  # a connected socket through the link-security layer
-            self.conn = CompanionLink(connect, core.sysid or DEFAULT_SYSID, AGENT_COMPID, signing_key, core.sysid)
+            self.conn = CompanionLink(connect, core.sysid or DEFAULT_SYSID, AGENT_COMPID, signing_key, core.sysid,
+                                      reads=ids_of(core.reads()))
         elif signing_key is not None:
             raise ParameterError("--signing-key", f"needs --connect {' or '.join(SCHEMES)}:HOST:PORT", connect)
         else:
@@ -58,7 +62,7 @@ class AgentProcess:
         self.swarm_conn: Any = None
         if swarm is not None and swarm.partition(":")[0] in SCHEMES:  # connected: only that radio's fixes arrive
             self.swarm_conn = CompanionLink(swarm, core.sysid or DEFAULT_SYSID, AGENT_COMPID, signing_key, None,
-                                            SWARM_LINK_ID)
+                                            SWARM_LINK_ID, reads=ids_of(SWARM_READS))
         elif swarm is not None:  # a neighbour's fixes are common-dialect messages; ours decodes them (and is loaded)
             self.swarm_conn = mavutil_connection(swarm, source_system=core.sysid or DEFAULT_SYSID,
                                                  source_component=AGENT_COMPID)
@@ -72,6 +76,16 @@ class AgentProcess:
         mav.srcSystem = self.core.sysid or DEFAULT_SYSID
         msg = getattr(mav, out.name.lower() + "_encode")(**out.fields)
         mav.send(msg)
+
+    def _send_all(self, outs: list[Outgoing]) -> None:
+        """Send what the core answered, in one datagram where the link can (CompanionLink.batch)."""
+        if len(outs) > 1 and isinstance(self.conn, CompanionLink):
+            with self.conn.batch():
+                for out in outs:
+                    self._send(out)
+        else:
+            for out in outs:
+                self._send(out)
 
     def _record(self, event: str, **extra: Any) -> dict[str, Any]:
         core = self.core
@@ -125,23 +139,30 @@ class AgentProcess:
                 if msg is None:
                     ports = [self.conn.port, stops.fileno()] + (
                         [self.swarm_conn.port] if self.swarm_conn is not None else [])
+                    wake = next_tick if duration_s is None else min(next_tick, t0 + duration_s)
                     with contextlib.suppress(InterruptedError, OSError, ValueError):
-                        select.select(ports, [], [], POLL_S)
+                        select.select(ports, [], [], max(0.0, wake - time.monotonic()))
                     continue
                 self.received[msg.get_type()] = self.received.get(msg.get_type(), 0) + 1
-                for out in self.core.receive(msg, time.monotonic()):
-                    self._send(out)
+                self._send_all(self.core.receive(msg, time.monotonic()))
                 self._write_notes()
         finally:
             stops.restore()
             self._write_notes()  # a Look's note left when the vehicle went quiet (a crash) is not lost
-            last = self._record("stop", reason=self.stop_reason, received=self.received)
+            last = self._record("stop", reason=self.stop_reason, received=self._received())
             if self.log is not None:
                 self.log.close()
             self.conn.close()
             if self.swarm_conn is not None:
                 self.swarm_conn.close()
         return last
+
+    def _received(self) -> dict[str, int]:
+        """Messages heard on the vehicle's link by name: those decoded and those passed over."""
+        out = dict(self.received)
+        for mid, count in getattr(self.conn, "skipped", {}).items():
+            out[name_of(mid)] = out.get(name_of(mid), 0) + count
+        return out
 
     def _write_notes(self) -> None:
         """Every note the core left (faults, Looks, rate warnings) as a log record, in order."""
@@ -158,8 +179,7 @@ class AgentProcess:
             if msg is None:
                 return
             self.swarm_received += 1
-            for out in self.core.receive_swarm(msg):
-                self._send(out)
+            self._send_all(self.core.receive_swarm(msg))
 
 
 def status_line(rec: dict[str, Any]) -> str:
