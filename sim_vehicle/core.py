@@ -27,7 +27,7 @@ from sim_vehicle.params import ParamStore
 from sim_vehicle.physics import PhysicsBackend
 from sim_vehicle.scheduler import CycleTracker, make_schedule
 from sim_vehicle.state import FleetState, Phase
-from sim_vehicle.telemetry import LINK_COMPANION, LINK_GROUND, STREAMS, StreamRates, TelemetryBuilder
+from sim_vehicle.telemetry import LINK_COMPANION, StreamRates, TelemetryBuilder, TelemetrySender
 from sim_vehicle.world import World
 
 TELEMETRY = 0
@@ -94,6 +94,7 @@ class SimCore:
         self.frame_us = self.world.frame_us
         self.rates = StreamRates(n, self.frame_us)
         self.builder = TelemetryBuilder(self.fleet, self.plane, self.sysids, epoch_us)
+        self.telemetry = TelemetrySender(self.rates, self.builder, self.fleet)
         self.autopilot = Autopilot(self.fleet, self.params, self.rates, self.builder, self.plane, self.sysids)
         self.tracker = CycleTracker(n, config.schedule)
         self.schedule = make_schedule(n, config.schedule, self.rng_schedule)
@@ -216,8 +217,7 @@ class SimCore:
         if not lockstep:
             self.chase_answers(wall_s)
         self._activate(wall_s)
-        for port in self._telemetry():
-            port.flush()
+        self.telemetry.send(self.ports, self.now_us)
         if self.radio is not None:
             self.radio.step(self.now_us)
 
@@ -270,38 +270,6 @@ class SimCore:
         self.schedule.activated(i, self.now_us)
         self.tracker.activate(i, sid, self.now_us, wall_s)
         self._event(mavlink.FLOCK_EVENT_ACTIVATION, i, snapshot_id=sid, value=float(len(snap.robots_ned)))
-
-    def _telemetry(self) -> list[Port]:
-        """Send the telemetry due now; returns the ports it went to (to be flushed)."""
-        f = self.fleet
-        touched: dict[int, None] = {}
-        live = ~f.crashed
-        guided = f.mode == int(CopterMode.GUIDED)
-        for s, stream in enumerate(STREAMS):
-            due_g = self.rates.due(LINK_GROUND, s, self.now_us)
-            due_c = self.rates.due(LINK_COMPANION, s, self.now_us)
-            if not len(due_g) and not len(due_c):
-                continue
-            union = due_g if len(due_g) == len(due_c) and (due_g == due_c).all() else np.union1d(due_g, due_c)
-            mask = live[union] & (guided[union] if stream.guided_only else True)
-            union = union[mask]
-            if not len(union):
-                continue
-            spec = codec.spec(stream.name)
-            payloads = codec.payloads(spec, self.builder.build(stream.name, union, self.now_us))
-            ports = self.ports
-            for link, due in ((LINK_GROUND, due_g), (LINK_COMPANION, due_c)):
-                if len(due) == len(union) and (due == union).all():
-                    vehicles = union.tolist()
-                    for v, p in zip(vehicles, payloads, strict=True):
-                        ports[v][link].send(TELEMETRY, spec, p)
-                else:
-                    k_of = dict(zip(union.tolist(), range(len(union)), strict=True))
-                    vehicles = [v for v in due.tolist() if v in k_of]
-                    for v in vehicles:
-                        ports[v][link].send(TELEMETRY, spec, payloads[k_of[v]])
-                touched.update(dict.fromkeys(2 * v + link for v in vehicles))
-        return [self.ports[key // 2][key % 2] for key in touched]
 
     def _event(
         self,

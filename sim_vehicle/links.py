@@ -280,6 +280,49 @@ class LinkPort:
         if batch:
             self.top.send(kind, b"".join(batch), self.clock_us())
 
+    @property
+    def signs(self) -> bool:
+        """Whether what this port sends is signed."""
+        return self._signer is not None
+
+    def listening(self) -> bool:
+        """Whether telemetry sent now could reach anyone: a peer or out, a tlog, or a fault wrapper (which
+        may hold it or draw on its random numbers); if not, it need not be encoded at all."""
+        ep = self.endpoint
+        return self.top is not ep or ep.tap is not None or ep.open_for(TELEMETRY)
+
+    def send_joined(self, data: bytes, count: int) -> None:
+        """Telemetry framed elsewhere (telemetry.TelemetrySender): `count` unsigned frames of this port's
+        channel joined, sent as send() and flush() would have sent them one by one."""
+        if self._bundle or len(data) >= BUNDLE_BYTES:
+            frames = []
+            start = 0
+            for _ in range(count):
+                s, total = codec.next_candidate(data, start)
+                frames.append(data[s : s + total])
+                start = s + total
+            self._queue(frames)
+            return
+        self.frames += count
+        self.top.send(TELEMETRY, data, self.clock_us())
+
+    def send_framed(self, frames: Sequence[bytes]) -> None:
+        """Telemetry framed elsewhere with the signed flag set: signed here, in order, then sent as
+        send() and flush() would have sent it."""
+        signer = self._signer
+        assert signer is not None and self.security is not None
+        self.security.counters.signed_out += len(frames)
+        self._queue([signer.append(f) for f in frames])
+
+    def _queue(self, frames: Sequence[bytes]) -> None:
+        for frame in frames:
+            self.frames += 1
+            self._bundle.append(frame)
+            self._bundle_bytes += len(frame)
+            if self._bundle_bytes >= BUNDLE_BYTES:
+                self.flush()
+        self.flush()
+
     def flush(self) -> None:
         """Send the bundled telemetry as one datagram."""
         if self._bundle:

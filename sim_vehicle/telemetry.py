@@ -8,6 +8,7 @@ numpy pass builds a message for all of them.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -346,3 +347,151 @@ def data_stream_streams(group: int) -> list[int]:
     if group == mavlink.MAV_DATA_STREAM_ALL:
         return [k for k, s in enumerate(STREAMS) if s.group >= 0]
     return [k for k, s in enumerate(STREAMS) if s.group == group]
+
+
+class TelemetrySender:
+    """Sends the telemetry due each frame: records built once per stream for every vehicle due, and on
+    links whose ports can take whole datagrams (links.LinkPort) framed in bulk (codec.frame_rows) with
+    one datagram per port, byte for byte what framing each message on its own gives.
+
+    A link nobody listens to (links.LinkPort.listening: no peer, no out, no tlog, no fault wrapper)
+    encodes nothing; its sequence numbers still move on as if it had sent, so a peer that comes later
+    sees what it always did.
+    """
+
+    def __init__(self, rates: StreamRates, builder: TelemetryBuilder, fleet: FleetState) -> None:
+        self.rates = rates
+        self.builder = builder
+        self.fleet = fleet
+        self.bulk: bool | None = None
+        """Whether the ports take bulk datagrams (found on the first frame; tests may set it False)."""
+        self.skipped = 0
+        """Frames not encoded because nobody listened to their link."""
+
+    def _due(self, now_us: int) -> list[tuple[int, np.ndarray, np.ndarray, np.ndarray]]:
+        """(stream, vehicles, rows of them due on the ground link, on the companion link) of each stream due."""
+        if now_us < self.rates.min_due_us.min():
+            return []  # most frames: nothing due on any link
+        f = self.fleet
+        live = ~f.crashed
+        guided = f.mode == int(CopterMode.GUIDED)
+        out = []
+        for s, stream in enumerate(STREAMS):
+            due_g = self.rates.due(LINK_GROUND, s, now_us)
+            due_c = self.rates.due(LINK_COMPANION, s, now_us)
+            if not len(due_g) and not len(due_c):
+                continue
+            same = len(due_g) == len(due_c) and (due_g == due_c).all()
+            union = due_g if same else np.union1d(due_g, due_c)
+            mask = live[union] & (guided[union] if stream.guided_only else True)
+            union = union[mask]
+            if not len(union):
+                continue
+            picks = []
+            for due in (due_g, due_c):
+                if len(due) == len(union) and (due == union).all():
+                    picks.append(np.arange(len(union)))
+                else:
+                    pos = np.minimum(np.searchsorted(union, due), len(union) - 1)
+                    picks.append(pos[union[pos] == due])
+            out.append((s, union, picks[0], picks[1]))
+        return out
+
+    def send(self, ports: list[list[Any]], now_us: int) -> None:
+        """Send (and flush) the telemetry due at now_us on every vehicle's two links."""
+        due = self._due(now_us)
+        if not due:
+            return
+        if self.bulk is None:
+            self.bulk = all(hasattr(p, "send_joined") for pair in ports for p in pair)
+        if not self.bulk:
+            self._send_each(due, ports, now_us)
+            return
+        self._send_bulk(due, ports, now_us)
+
+    def _send_each(self, due: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]], ports: list[list[Any]],
+                   now_us: int) -> None:
+        """Any Port: one payload per message, then a flush of every port that got one."""
+        from sim_vehicle.core import TELEMETRY  # the core imports this module
+        touched: dict[int, None] = {}
+        for s, union, pick_g, pick_c in due:
+            name = STREAMS[s].name
+            spec = codec.spec(name)
+            payloads = codec.payloads(spec, self.builder.build(name, union, now_us))
+            for link, pick in ((LINK_GROUND, pick_g), (LINK_COMPANION, pick_c)):
+                vehicles = union[pick].tolist()
+                for v, k in zip(vehicles, pick.tolist(), strict=True):
+                    ports[v][link].send(TELEMETRY, spec, payloads[k])
+                touched.update(dict.fromkeys(2 * v + link for v in vehicles))
+        for key in touched:
+            ports[key // 2][key % 2].flush()
+
+    def _send_bulk(self, due: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]], ports: list[list[Any]],
+                   now_us: int) -> None:
+        n = self.fleet.n
+        keys = np.concatenate([np.concatenate((2 * union[pg], 2 * union[pc] + 1)) for _, union, pg, pc in due])
+        touched = np.unique(keys)
+        # one pass over the ports touched: who listens, their sequence numbers and ids
+        port_of = [ports[k >> 1][k & 1] for k in touched.tolist()]
+        listen = np.zeros(2 * n, dtype=bool)
+        seq0 = np.zeros(2 * n, dtype=np.int64)
+        sysid = np.zeros(2 * n, dtype=np.int64)
+        compid = np.zeros(2 * n, dtype=np.int64)
+        signed = np.zeros(2 * n, dtype=np.int64)
+        listen[touched] = [p.listening() for p in port_of]
+        seq0[touched] = [p.channel.seq for p in port_of]
+        sysid[touched] = [p.channel.sysid for p in port_of]
+        compid[touched] = [p.channel.compid for p in port_of]
+        signed[touched] = [p.signs for p in port_of]
+        # the k-th frame of a port this frame has its sequence number seq0 + k (frames go in stream order)
+        order = np.argsort(keys, kind="stable")
+        sorted_keys = keys[order]
+        first = np.searchsorted(sorted_keys, sorted_keys, side="left")
+        occurrence = np.empty(len(keys), dtype=np.int64)
+        occurrence[order] = np.arange(len(keys)) - first
+        seq_all = (seq0[keys] + occurrence) & 0xFF
+        counts = np.bincount(keys, minlength=2 * n)
+        blocks: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        at = 0
+        for s, union, pick_g, pick_c in due:
+            picks = np.concatenate((pick_g, pick_c))
+            k = keys[at : at + len(picks)]
+            seq = seq_all[at : at + len(picks)]
+            at += len(picks)
+            keep = listen[k]
+            if not keep.all():
+                self.skipped += int(len(k) - keep.sum())
+                picks, k, seq = picks[keep], k[keep], seq[keep]
+                if not len(k):
+                    continue
+            name = STREAMS[s].name
+            spec = codec.spec(name)
+            records = self.builder.build(name, union, now_us)[picks]
+            rows, lengths = codec.frame_rows(spec, records, seq, sysid[k], compid[k], signed[k])
+            blocks.append((k, rows, lengths))
+        for key, p in zip(touched.tolist(), port_of, strict=True):
+            p.channel.seq = int(seq0[key] + counts[key]) & 0xFF
+        if not blocks:
+            return
+        width = max(rows.shape[1] for _, rows, _ in blocks)
+        all_keys = np.concatenate([k for k, _, _ in blocks])
+        all_len = np.concatenate([lengths for _, _, lengths in blocks])
+        table = np.zeros((len(all_keys), width), dtype=np.uint8)
+        row = 0
+        for _, rows, _ in blocks:
+            table[row : row + len(rows), : rows.shape[1]] = rows
+            row += len(rows)
+        order = np.argsort(all_keys, kind="stable")
+        table, all_len, all_keys = table[order], all_len[order], all_keys[order]
+        flat = table[np.arange(width)[None, :] < all_len[:, None]].tobytes()
+        ends = np.cumsum(all_len)
+        port_keys, port_first = np.unique(all_keys, return_index=True)
+        port_end = np.append(port_first[1:], len(all_keys))
+        starts = (ends - all_len).tolist()
+        ends_l = ends.tolist()
+        for key, a, b in zip(port_keys.tolist(), port_first.tolist(), port_end.tolist(), strict=True):
+            port = ports[key >> 1][key & 1]
+            if signed[key]:
+                port.send_framed([flat[starts[j] : ends_l[j]] for j in range(a, b)])
+            else:
+                port.send_joined(flat[starts[a] : ends_l[b - 1]], b - a)

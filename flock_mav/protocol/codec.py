@@ -111,6 +111,79 @@ def frame(msg: MessageSpec, payload: bytes, seq: int, sysid: int, compid: int, i
     return b"\xfd" + head_body + _CRC.pack(_mcrf4xx(head_body + msg.crc_extra_byte))
 
 
+def _crc_distance_table() -> np.ndarray:
+    """D[d, b]: what byte b adds to a frame's CRC (X.25, as mcrf4xx) when it stands d bytes from the end
+    of the checked bytes (d = 1: the last), the CRC being linear in the bytes for a fixed length."""
+    rows = HEADER_LEN_V2 + MAX_PAYLOAD + 2
+    table = np.zeros((rows, 256), dtype=np.uint16)
+    byte = np.arange(256, dtype=np.uint16)  # the byte itself, then the zeros after it
+    crc = np.zeros(256, dtype=np.uint16)  # from state 0: the linear part alone
+    for d in range(1, rows):
+        tmp = (byte ^ (crc & 0xFF)) & 0xFF
+        tmp = (tmp ^ (tmp << 4)) & 0xFF
+        crc = (crc >> 8) ^ (tmp << 8) ^ (tmp << 3) ^ (tmp >> 4)
+        table[d] = crc
+        byte = np.zeros(256, dtype=np.uint16)
+    return table
+
+
+_CRC_BY_DISTANCE = _crc_distance_table()
+_CRC_BY_DISTANCE_FLAT = _CRC_BY_DISTANCE.ravel()
+
+
+@cache
+def _crc_base(msg: MessageSpec) -> np.ndarray:
+    """The CRC of each payload length L (index) with every per-frame byte zero (flags, sequence, ids, payload)."""
+    out = np.zeros(msg.size + 1, dtype=np.uint16)
+    for length in range(1, msg.size + 1):
+        head = _HEADER_AFTER_STX.pack(length, 0, 0, 0, 0, 0, msg.id_low, msg.id_high)
+        out[length] = _mcrf4xx(head + bytes(length) + msg.crc_extra_byte)
+    return out
+
+
+def frame_rows(
+    msg: MessageSpec, records: np.ndarray, seq: np.ndarray, sysid: np.ndarray, compid: np.ndarray,
+    incompat: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Frames of many records of `msg` at once, byte for byte what `frame` makes of each: rows of a uint8
+    array (frame k is row k's first lengths[k] bytes) and the lengths; seq, sysid, compid and incompat
+    are one per record.
+
+    The simulator's telemetry path: numpy over all vehicles instead of one Python call per frame
+    (trailing zeros are cut and the CRC is a sum of per-byte table entries, both vectorized).
+    """
+    n, size = len(records), msg.size
+    body = np.ascontiguousarray(records, dtype=msg.dtype).view(np.uint8).reshape(n, size)
+    nonzero = body != 0
+    length = np.where(nonzero.any(axis=1), size - np.argmax(nonzero[:, ::-1], axis=1), 1)
+    rows = np.zeros((n, HEADER_LEN_V2 + size + CHECKSUM_LEN), dtype=np.uint8)
+    rows[:, 0] = STX_V2
+    rows[:, 1] = length
+    rows[:, 2] = incompat
+    rows[:, 4] = seq
+    rows[:, 5] = sysid
+    rows[:, 6] = compid
+    rows[:, 7] = msg.id_low & 0xFF
+    rows[:, 8] = msg.id_low >> 8
+    rows[:, 9] = msg.id_high
+    rows[:, HEADER_LEN_V2 : HEADER_LEN_V2 + size] = body
+    # checked bytes: 9 header bytes after the start byte, the payload, the CRC extra; d counts from the end
+    dist = length[:, None] + 1 - np.arange(size)[None, :]
+    np.maximum(dist, 0, out=dist)  # past the cut every byte is zero, and zero adds nothing
+    table = _CRC_BY_DISTANCE_FLAT
+    at_end = (length + 8) * 256  # the flags byte stands length + 9 bytes from the end: d = length + 9
+    crc = _crc_base(msg)[length]
+    crc ^= table[at_end + 256 + rows[:, 2]]
+    crc ^= table[at_end - 256 + rows[:, 4]]
+    crc ^= table[at_end - 512 + rows[:, 5]]
+    crc ^= table[at_end - 768 + rows[:, 6]]
+    crc ^= np.bitwise_xor.reduce(table[dist * 256 + body], axis=1)
+    at = np.arange(n)
+    rows[at, HEADER_LEN_V2 + length] = crc & 0xFF
+    rows[at, HEADER_LEN_V2 + 1 + length] = crc >> 8
+    return rows, length + HEADER_LEN_V2 + CHECKSUM_LEN
+
+
 def payload(msg: MessageSpec, fields: Mapping[str, Any]) -> bytes:
     """The untruncated payload of `msg` from field values by name (missing fields are zero)."""
     rec = np.zeros(1, dtype=msg.dtype)
