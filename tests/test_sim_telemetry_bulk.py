@@ -29,7 +29,7 @@ def _run(bulk: bool, signed: bool, frames: int = 260) -> list[list[bytes]]:
     security = Security(signing_key=key_from_passphrase("bulk") if signed else None, unsigned_ground=signed)
     cfg = SimConfig(count=5, start="hover", speedup=math.inf, schedule=Schedule(rate_hz=2.0, require_agent=True),
                     spacing_m=6.0, security=security)
-    sim = Simulation(cfg, sink=True)
+    sim = Simulation(cfg, sink=True, epoch_us=1_700_000_000_000_000)  # SYSTEM_TIME alike in both runs
     core = sim.core
     core.telemetry.bulk = bulk
     recorders = []
