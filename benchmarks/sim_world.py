@@ -1,16 +1,22 @@
-"""sim-vehicle cost: real-time factor and CPU for N = 10, 100, 300 vehicles with scripted setpoints.
+"""sim-vehicle cost: real-time factor and CPU for N = 10 to 1,000 vehicles with scripted setpoints.
 
 1. Into a sink: one process, clock flat out, every link encoding its telemetry at the default
-   rates into a counting sink; the scripted setpoints arrive as encoded MAVLink frames through
-   the same decoder real datagrams take (each vehicle gets one every 0.5 s: a slow circle about
-   its home). Also with 2 Hz snapshot activations (require_agent off) for comparison.
+   rates into a counting sink (the sink counts as a listener, so every stream is encoded); the
+   scripted setpoints arrive as encoded MAVLink frames through the same decoder real datagrams
+   take (each vehicle gets one every 0.5 s: a slow circle about its home). Also with 2 Hz snapshot
+   activations (require_agent off) for comparison, and once with no listener on any link (what
+   skipping unheard links saves: nothing is encoded then).
 2. With real UDP clients: `sim-vehicle` as a subprocess at speedup 1 and one client process that
    registers on every vehicle's ground and companion link, decodes every datagram it gets and
    sends the scripted setpoints and its heartbeats. Real time is held when the simulator's clock
    keeps up with the wall clock (and it never had to drop a debt).
 
-Targets on a 2-core machine: >= 50x real time at N = 100 into a sink; real time held at N = 300
-with clients. Usage: python benchmarks/sim_world.py [--quick]
+Targets (issue 17, one core of this 2-core machine): into a sink 100x / 40x / 20x real time at
+N = 100 / 300 / 1,000, judged on simulated seconds per CPU second of the process (what one full
+core gives, and what survives other load on the machine); real time held at N = 300 with clients.
+Signing (issue 14, --signing): every link signed costs at most 10 % over unsigned at N = 100.
+Each figure is printed beside its target with OK or MISS. Usage: python benchmarks/sim_world.py
+[--quick] [--signing]
 """
 
 from __future__ import annotations
@@ -33,6 +39,15 @@ from sim_vehicle.testing import SimProcess
 
 SETPOINT_EVERY_S = 0.5
 CIRCLE_RADIUS_M = 2.0
+SINK_TARGETS = {100: 100.0, 300: 40.0, 1000: 20.0}
+"""Sim seconds per CPU second into a sink, no activations (issue 17)."""
+SIGNING_TARGET = 0.10
+"""Every link signed: at most this much more CPU per sim second than unsigned (issue 14)."""
+
+
+def verdict(ok: bool) -> str:
+    """OK or MISS beside a figure."""
+    return "OK" if ok else "MISS"
 
 
 def _setpoint(ch: codec.Channel, sysid: int, t_s: float, i: int) -> bytes:
@@ -44,8 +59,11 @@ def _setpoint(ch: codec.Channel, sysid: int, t_s: float, i: int) -> bytes:
     )  # fmt: skip
 
 
-def sink_run(n: int, sim_s: float, activations: bool, signed: str | None = None) -> tuple[float, float, int]:
+def sink_run(n: int, sim_s: float, activations: bool, signed: str | None = None,
+             listener: bool = True) -> tuple[float, float, int]:
     """(real-time factor, CPU share of one core, frames sent per sim second) into a sink.
+
+    listener False: no link has a listener, so no telemetry is encoded (the saving of skipping it).
 
     signed None: setpoints go straight to the decoder (the figures in the README); "none", "companion" or
     "all": through each link's security first (link_security.py), with no link signed, the companion
@@ -56,6 +74,9 @@ def sink_run(n: int, sim_s: float, activations: bool, signed: str | None = None)
                         unsigned_ground=signed == "companion")
     cfg = SimConfig(count=n, start="hover", speedup=math.inf, schedule=sched, spacing_m=6.0, security=security)
     sim = Simulation(cfg, sink=True)
+    for pair in sim.ports:
+        for port in pair:
+            port.endpoint.listener = listener
     gcs = codec.Channel(255, 190)
     signer = Signer(security.signing_key, 0, time.time) if signed == "all" else None
     core = sim.core
@@ -170,14 +191,22 @@ def signing_cost(sim_s: float, n: int = 100, repeats: int = 3) -> None:
     print(f"load average before: {os.getloadavg()[0]:.2f}; N = {n} into a sink, {sim_s:g} sim s per run")
     print(f"{'run':>4} {'signed':>10} {'real-time x':>12} {'CPU':>6} {'sim s/CPU s':>12} {'frames/sim s':>13}")
     best: dict[str, float] = {}
+    fps_of: dict[str, int] = {}
     modes = ("none", "companion", "all")
     for r in range(repeats):
         for signed in modes:
             rtf, cpu, fps = sink_run(n, sim_s, False, signed)
             best[signed] = max(best.get(signed, 0.0), rtf / cpu)
+            fps_of[signed] = fps
             print(f"{r + 1:>4} {signed:>10} {rtf:>12.1f} {cpu:>6.0%} {rtf / cpu:>12.1f} {fps:>13,}")
     print(f"load average after: {os.getloadavg()[0]:.2f}; best sim s per CPU s: "
           + ", ".join(f"{m} {best[m]:.1f} ({best[m] / best['none'] - 1:+.1%})" for m in modes))
+    for m in ("companion", "all"):
+        extra = 1 / best[m] - 1 / best["none"]  # CPU s per sim s that signing adds
+        ratio = extra * best["none"]
+        print(f"signing {m:>9}: target <= +{SIGNING_TARGET:.0%} CPU over unsigned, measured {ratio:+.1%} "
+              f"({extra * 1e6 / fps_of[m]:.2f} us of CPU per frame sent, {extra * 1e3:.2f} ms per sim s) "
+              f"{verdict(ratio <= SIGNING_TARGET)}")
 
 
 def main() -> None:
@@ -185,27 +214,41 @@ def main() -> None:
     p.add_argument("--quick", action="store_true", help="shorter runs (less precise)")
     p.add_argument("--signing", action="store_true", help="only the signing cost: N = 100 into a sink, unsigned "
                    "and signed links alternately, three runs each")
+    p.add_argument("--sink-only", action="store_true", help="only part 1 (into a sink)")
     args = p.parse_args()
     if args.signing:
         signing_cost(10.0 if args.quick else 20.0)
         return
-    sizes = (10, 100, 300)
     print(f"machine: {os.cpu_count()} cores; python {sys.version.split()[0]}")
     print(f"load average before: {os.getloadavg()[0]:.2f} (other work on the machine slows every figure)")
-    print("1) into a sink, clock flat out (CPU = share of one core the process got)")
-    print(f"{'N':>5} {'activations':>12} {'real-time x':>12} {'CPU':>6} {'sim s/CPU s':>12} {'frames/sim s':>13}")
-    for n in sizes:
+    print("1) into a sink, clock flat out (CPU = share of one core the process got; the target is judged "
+          "on sim s per CPU s)")
+    print(f"{'N':>5} {'activations':>12} {'real-time x':>12} {'CPU':>6} {'sim s/CPU s':>12} {'frames/sim s':>13}"
+          f" {'target':>7}")
+    for n in (10, *SINK_TARGETS):
         for acts in (False, True):
             sim_s = (20.0 if n < 300 else 10.0) / (2 if args.quick else 1)
             rtf, cpu, fps = sink_run(n, sim_s, acts)
             label = "2 Hz" if acts else "none"
-            print(f"{n:>5} {label:>12} {rtf:>12.1f} {cpu:>6.0%} {rtf / cpu:>12.1f} {fps:>13,}")
+            target = SINK_TARGETS.get(n) if not acts else None
+            mark = f" {target:>6.0f}x {verdict(rtf / cpu >= target)}" if target else ""
+            print(f"{n:>5} {label:>12} {rtf:>12.1f} {cpu:>6.0%} {rtf / cpu:>12.1f} {fps:>13,}{mark}")
+    print("   no listener on any link (nothing encoded: what skipping unheard links saves)")
+    for n in SINK_TARGETS:
+        sim_s = (20.0 if n < 300 else 10.0) / (2 if args.quick else 1)
+        rtf, cpu, fps = sink_run(n, sim_s, False, listener=False)
+        print(f"{n:>5} {'none':>12} {rtf:>12.1f} {cpu:>6.0%} {rtf / cpu:>12.1f} {fps:>13,}")
+    if args.sink_only:
+        return
+    sizes = (10, 100, 300)
     print("2) real UDP clients on every link, speedup 1 (one client process decodes everything)")
     print(f"{'N':>5} {'real-time x':>12} {'sim CPU':>8} {'client CPU':>11} {'msgs/s in':>10} {'lag resets':>11}")
     for n in sizes:
         r = udp_run(n, 8.0 if args.quick else 15.0)
+        held = r["rtf"] >= 0.98 and r["lag_resets"] == 0
+        mark = f"  target: real time held (>= 0.98x, no lag reset) {verdict(held)}" if n == 300 else ""
         print(f"{n:>5} {r['rtf']:>12.3f} {r['sim_cpu']:>8.0%} {r['client_cpu']:>11.0%} {r['msgs_per_s']:>10,.0f} "
-              f"{r['lag_resets']:>11.0f}")  # fmt: skip
+              f"{r['lag_resets']:>11.0f}{mark}")  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -66,7 +66,9 @@ FTP_NAK = 129
 FTP_ERROR_FILE_NOT_FOUND = 10
 STATUSTEXT_REPEAT_US = 1_000_000
 AUTO = int(CopterMode.AUTO)
-_AIRBORNE = [int(p) for p in AIRBORNE]
+_AIRBORNE = np.zeros(len(Phase), dtype=bool)
+_AIRBORNE[[int(p) for p in AIRBORNE]] = True
+"""Whether each phase (index) is airborne: a lookup, cheaper each frame than np.isin."""
 
 
 @dataclass(frozen=True)
@@ -355,7 +357,7 @@ class Autopilot:
         if not f.fence_enabled.any() and not f.fence_breach.any():
             return
         p = self.params
-        flying = np.isin(f.phase, _AIRBORNE) & f.fence_enabled
+        flying = _AIRBORNE[f.phase] & f.fence_enabled
         bits = fence.breaches(f.pos_ne - f.home_pos_ne, f.alt_m, p.column("FENCE_RADIUS"),
                               p.column("FENCE_ALT_MAX"), flying)
         new = np.flatnonzero((bits & ~f.fence_breach) != 0)

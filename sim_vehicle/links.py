@@ -146,7 +146,7 @@ class UdpEndpoint:
 
 
 class SinkEndpoint:
-    """A link that encodes and counts but sends nothing (benchmarks); always has a listener."""
+    """A link that encodes and counts but sends nothing (benchmarks); it counts as a listener unless told not to."""
 
     def __init__(self) -> None:
         self.sent = 0
@@ -154,6 +154,8 @@ class SinkEndpoint:
         self.port = 0
         self.peers: list[tuple[str, int]] = []
         self.tap: Tap | None = None
+        self.listener = True
+        """False: a link with no peer (benchmarks: what skipping unheard links saves)."""
 
     def send(self, kind: int, frame: bytes, now_us: int) -> None:
         if self.tap is not None:
@@ -168,7 +170,7 @@ class SinkEndpoint:
         return []
 
     def open_for(self, kind: int) -> bool:
-        return True
+        return self.listener
 
     def close(self) -> None:
         pass
