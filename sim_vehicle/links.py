@@ -16,6 +16,8 @@ import socket
 from collections.abc import Callable, Sequence
 from typing import Protocol
 
+import numpy as np
+
 from flock_mav.errors import FlockMavError
 from flock_mav.protocol import codec
 from flock_mav.protocol.dialect import mavlink
@@ -188,6 +190,31 @@ def security_for(signing_key: bytes | None, unsigned_ground: bool, policy: Sysid
                         clock_every=SIGNER_CLOCK_EVERY)
 
 
+UNHEARD, PLAIN, SIGNED = 0, 1, 2
+"""LinkPort.telemetry_mode: nobody listens, unsigned, signed."""
+
+
+class SharedSeqChannel(codec.Channel):
+    """A Channel whose sequence number is an element of a shared array, so that numpy can number the
+    frames of every link at once (telemetry.TelemetrySender) while replies still go one by one."""
+
+    __slots__ = ("_at", "_seqs")
+
+    def __init__(self, sysid: int, compid: int, seqs: np.ndarray, at: int) -> None:
+        self._seqs = seqs
+        self._at = at
+        self.sysid = sysid
+        self.compid = compid
+
+    @property  # type: ignore[override]
+    def seq(self) -> int:
+        return int(self._seqs[self._at])
+
+    @seq.setter
+    def seq(self, value: int) -> None:
+        self._seqs[self._at] = value
+
+
 BUNDLE_BYTES = 1200
 """Telemetry frames due together go out as one datagram up to this size (MAVLink over UDP allows
 several frames per datagram; MAVSDK, MAVProxy and pymavlink read them all)."""
@@ -287,11 +314,18 @@ class LinkPort:
         """Whether what this port sends is signed."""
         return self._signer is not None
 
-    def listening(self) -> bool:
-        """Whether telemetry sent now could reach anyone: a peer or out, a tlog, or a fault wrapper (which
-        may hold it or draw on its random numbers); if not, it need not be encoded at all."""
+    def telemetry_mode(self) -> int:
+        """How telemetry sent now leaves: UNHEARD (nobody could get it: no peer or out, no tlog, no fault
+        wrapper, which may hold it or draw on its random numbers; so it need not be encoded), PLAIN or SIGNED."""
         ep = self.endpoint
-        return self.top is not ep or ep.tap is not None or ep.open_for(TELEMETRY)
+        if self.top is ep and ep.tap is None and not ep.open_for(TELEMETRY):
+            return UNHEARD
+        return PLAIN if self._signer is None else SIGNED
+
+    def share_seq(self, seqs: np.ndarray, at: int) -> None:
+        """Keep this link's sequence number in seqs[at] from now on (the bulk telemetry sender's array)."""
+        ch = self.channel
+        self.channel = SharedSeqChannel(ch.sysid, ch.compid, seqs, at)
 
     def send_joined(self, data: bytes, count: int) -> None:
         """Telemetry framed elsewhere (telemetry.TelemetrySender): `count` unsigned frames of this port's

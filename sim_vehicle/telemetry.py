@@ -354,7 +354,7 @@ class TelemetrySender:
     links whose ports can take whole datagrams (links.LinkPort) framed in bulk (codec.frame_rows) with
     one datagram per port, byte for byte what framing each message on its own gives.
 
-    A link nobody listens to (links.LinkPort.listening: no peer, no out, no tlog, no fault wrapper)
+    A link nobody listens to (links.LinkPort.telemetry_mode: no peer, no out, no tlog, no fault wrapper)
     encodes nothing; its sequence numbers still move on as if it had sent, so a peer that comes later
     sees what it always did.
     """
@@ -403,7 +403,7 @@ class TelemetrySender:
         if not due:
             return
         if self.bulk is None:
-            self.bulk = all(hasattr(p, "send_joined") for pair in ports for p in pair)
+            self.bulk = all(hasattr(p, "telemetry_mode") for pair in ports for p in pair)
         if not self.bulk:
             self._send_each(due, ports, now_us)
             return
@@ -426,72 +426,68 @@ class TelemetrySender:
         for key in touched:
             ports[key // 2][key % 2].flush()
 
+    def _bind(self, ports: list[list[Any]]) -> None:
+        """Take the ports' sequence numbers into one array and note their fixed ids (once per set of ports)."""
+        flat = [p for pair in ports for p in pair]  # key 2 * vehicle + link
+        self._ports = ports
+        self._flat = flat
+        self._seqs = np.array([p.channel.seq for p in flat], dtype=np.int64)
+        self._sysid = np.array([p.channel.sysid for p in flat], dtype=np.int64)
+        self._compid = np.array([p.channel.compid for p in flat], dtype=np.int64)
+        for key, p in enumerate(flat):
+            p.share_seq(self._seqs, key)
+
     def _send_bulk(self, due: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]], ports: list[list[Any]],
                    now_us: int) -> None:
-        n = self.fleet.n
+        if getattr(self, "_ports", None) is not ports:
+            self._bind(ports)
+        flat = self._flat
         keys = np.concatenate([np.concatenate((2 * union[pg], 2 * union[pc] + 1)) for _, union, pg, pc in due])
         touched = np.unique(keys)
-        # one pass over the ports touched: who listens, their sequence numbers and ids
-        port_of = [ports[k >> 1][k & 1] for k in touched.tolist()]
-        listen = np.zeros(2 * n, dtype=bool)
-        seq0 = np.zeros(2 * n, dtype=np.int64)
-        sysid = np.zeros(2 * n, dtype=np.int64)
-        compid = np.zeros(2 * n, dtype=np.int64)
-        signed = np.zeros(2 * n, dtype=np.int64)
-        listen[touched] = [p.listening() for p in port_of]
-        seq0[touched] = [p.channel.seq for p in port_of]
-        sysid[touched] = [p.channel.sysid for p in port_of]
-        compid[touched] = [p.channel.compid for p in port_of]
-        signed[touched] = [p.signs for p in port_of]
-        # the k-th frame of a port this frame has its sequence number seq0 + k (frames go in stream order)
+        mode = np.zeros(len(flat), dtype=np.int64)  # links.UNHEARD, PLAIN or SIGNED
+        mode[touched] = [flat[k].telemetry_mode() for k in touched.tolist()]
+        # the k-th frame of a port this frame has sequence number seq0 + k (its frames go in stream order)
         order = np.argsort(keys, kind="stable")
         sorted_keys = keys[order]
-        first = np.searchsorted(sorted_keys, sorted_keys, side="left")
         occurrence = np.empty(len(keys), dtype=np.int64)
-        occurrence[order] = np.arange(len(keys)) - first
-        seq_all = (seq0[keys] + occurrence) & 0xFF
-        counts = np.bincount(keys, minlength=2 * n)
-        blocks: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        occurrence[order] = np.arange(len(keys)) - np.searchsorted(sorted_keys, sorted_keys, side="left")
+        seqs = self._seqs
+        seq_all = (seqs[keys] + occurrence) & 0xFF
+        seqs[touched] = (seqs[touched] + np.bincount(keys, minlength=len(flat))[touched]) & 0xFF
+        keep = mode[keys] != 0
+        if not keep.all():
+            self.skipped += int(len(keys) - keep.sum())
+            if not keep.any():
+                return
+        # every frame of this frame, all streams together: payload rows, padded to the widest
+        specs = [codec.spec(STREAMS[s].name) for s, _, _, _ in due]
+        width = max(spec.size for spec in specs)
+        bodies = np.zeros((len(keys), width), dtype=np.uint8)
+        msg_id = np.empty(len(keys), dtype=np.int64)
+        crc_extra = np.empty(len(keys), dtype=np.int64)
         at = 0
-        for s, union, pick_g, pick_c in due:
+        for spec, (_, union, pick_g, pick_c) in zip(specs, due, strict=True):
             picks = np.concatenate((pick_g, pick_c))
-            k = keys[at : at + len(picks)]
-            seq = seq_all[at : at + len(picks)]
-            at += len(picks)
-            keep = listen[k]
-            if not keep.all():
-                self.skipped += int(len(k) - keep.sum())
-                picks, k, seq = picks[keep], k[keep], seq[keep]
-                if not len(k):
-                    continue
-            name = STREAMS[s].name
-            spec = codec.spec(name)
-            records = self.builder.build(name, union, now_us)[picks]
-            rows, lengths = codec.frame_rows(spec, records, seq, sysid[k], compid[k], signed[k])
-            blocks.append((k, rows, lengths))
-        for key, p in zip(touched.tolist(), port_of, strict=True):
-            p.channel.seq = int(seq0[key] + counts[key]) & 0xFF
-        if not blocks:
-            return
-        width = max(rows.shape[1] for _, rows, _ in blocks)
-        all_keys = np.concatenate([k for k, _, _ in blocks])
-        all_len = np.concatenate([lengths for _, _, lengths in blocks])
-        table = np.zeros((len(all_keys), width), dtype=np.uint8)
-        row = 0
-        for _, rows, _ in blocks:
-            table[row : row + len(rows), : rows.shape[1]] = rows
-            row += len(rows)
-        order = np.argsort(all_keys, kind="stable")
-        table, all_len, all_keys = table[order], all_len[order], all_keys[order]
-        flat = table[np.arange(width)[None, :] < all_len[:, None]].tobytes()
-        ends = np.cumsum(all_len)
-        port_keys, port_first = np.unique(all_keys, return_index=True)
-        port_end = np.append(port_first[1:], len(all_keys))
-        starts = (ends - all_len).tolist()
+            end = at + len(picks)
+            if keep[at:end].any():
+                records = self.builder.build(spec.name, union, now_us)[picks]
+                bodies[at:end, : spec.size] = records.view(np.uint8).reshape(len(picks), spec.size)
+            msg_id[at:end] = spec.msg_id
+            crc_extra[at:end] = spec.crc_extra
+            at = end
+        order = order[keep[order]]  # by port, each port's frames in stream order; unheard links dropped
+        k = keys[order]
+        signed = mode == 2
+        rows, lengths = codec.frame_rows(bodies[order], msg_id[order], crc_extra[order], seq_all[order],
+                                         self._sysid[k], self._compid[k], signed[k])
+        flat_bytes = rows[np.arange(rows.shape[1])[None, :] < lengths[:, None]].tobytes()
+        ends = np.cumsum(lengths)
+        port_keys, port_first = np.unique(k, return_index=True)
+        port_last = np.append(port_first[1:], len(k)) - 1
+        starts = (ends - lengths).tolist()
         ends_l = ends.tolist()
-        for key, a, b in zip(port_keys.tolist(), port_first.tolist(), port_end.tolist(), strict=True):
-            port = ports[key >> 1][key & 1]
+        for key, a, b in zip(port_keys.tolist(), port_first.tolist(), port_last.tolist(), strict=True):
             if signed[key]:
-                port.send_framed([flat[starts[j] : ends_l[j]] for j in range(a, b)])
+                flat[key].send_framed([flat_bytes[starts[j] : ends_l[j]] for j in range(a, b + 1)])
             else:
-                port.send_joined(flat[starts[a] : ends_l[b - 1]], b - a)
+                flat[key].send_joined(flat_bytes[starts[a] : ends_l[b]], b - a + 1)

@@ -79,15 +79,24 @@ def test_a_link_nobody_listens_to_encodes_nothing_but_keeps_its_sequence():
 
 def test_frame_rows_matches_frame_for_any_payload_ids_and_flags():
     rng = np.random.default_rng(7)
-    for name in ("HEARTBEAT", "GPS_RAW_INT", "HOME_POSITION", "EXTENDED_SYS_STATE"):
-        spec = codec.spec(name)
-        raw = rng.integers(0, 256, (300, spec.size), dtype=np.uint8)
-        for k, cut in enumerate(rng.integers(0, spec.size + 1, 300)):
+    names = ("HEARTBEAT", "GPS_RAW_INT", "HOME_POSITION", "EXTENDED_SYS_STATE", "FLOCK_SNAPSHOT")
+    specs = [codec.spec(name) for name in names]
+    width = max(s.size for s in specs)
+    bodies, ids, extras, payloads = [], [], [], []
+    for spec in specs:  # several message types in one call, as the simulator's telemetry makes them
+        raw = rng.integers(0, 256, (200, spec.size), dtype=np.uint8)
+        for k, cut in enumerate(rng.integers(0, spec.size + 1, 200)):
             raw[k, cut:] = 0  # every truncation, the empty payload too
-        records = raw.view(spec.dtype).reshape(300)
-        seq, sysid, compid = (rng.integers(0, 256, 300) for _ in range(3))
-        incompat = rng.integers(0, 2, 300)
-        rows, lengths = codec.frame_rows(spec, records, seq, sysid, compid, incompat)
-        for k, body in enumerate(codec.payloads(spec, records)):
-            want = codec.frame(spec, body, int(seq[k]), int(sysid[k]), int(compid[k]), int(incompat[k]))
-            assert rows[k, : lengths[k]].tobytes() == want
+        records = raw.view(spec.dtype).reshape(200)
+        bodies.append(codec.body_rows(spec, records, width))
+        ids += [spec.msg_id] * 200
+        extras += [spec.crc_extra] * 200
+        payloads += [(spec, p) for p in codec.payloads(spec, records)]
+    n = len(payloads)
+    seq, sysid, compid = (rng.integers(0, 256, n) for _ in range(3))
+    incompat = rng.integers(0, 2, n)
+    rows, lengths = codec.frame_rows(np.concatenate(bodies), np.array(ids), np.array(extras), seq, sysid, compid,
+                                     incompat)
+    for k, (spec, body) in enumerate(payloads):
+        want = codec.frame(spec, body, int(seq[k]), int(sysid[k]), int(compid[k]), int(incompat[k]))
+        assert rows[k, : lengths[k]].tobytes() == want

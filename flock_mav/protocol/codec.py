@@ -128,56 +128,90 @@ def _crc_distance_table() -> np.ndarray:
 
 
 _CRC_BY_DISTANCE = _crc_distance_table()
-_CRC_BY_DISTANCE_FLAT = _CRC_BY_DISTANCE.ravel()
 
 
-@cache
-def _crc_base(msg: MessageSpec) -> np.ndarray:
-    """The CRC of each payload length L (index) with every per-frame byte zero (flags, sequence, ids, payload)."""
-    out = np.zeros(msg.size + 1, dtype=np.uint16)
-    for length in range(1, msg.size + 1):
-        head = _HEADER_AFTER_STX.pack(length, 0, 0, 0, 0, 0, msg.id_low, msg.id_high)
-        out[length] = _mcrf4xx(head + bytes(length) + msg.crc_extra_byte)
+_CRC_OF_ZEROS = np.array([_mcrf4xx(bytes(m)) for m in range(len(_CRC_BY_DISTANCE))], dtype=np.uint16)
+"""The CRC of m zero bytes (index m)."""
+
+
+def _crc_step(crc: np.ndarray, byte: np.ndarray) -> np.ndarray:
+    """One byte more into CRC states (X.25, as mcrf4xx), elementwise."""
+    tmp = (byte ^ (crc & 0xFF)) & 0xFF
+    tmp = (tmp ^ (tmp << 4)) & 0xFF
+    return ((crc >> 8) ^ (tmp << 8) ^ (tmp << 3) ^ (tmp >> 4)) & 0xFFFF
+
+
+def _zeros_undone() -> tuple[np.ndarray, np.ndarray]:
+    """U[z] undoes z zero bytes fed to a CRC state, as two tables (low byte, high byte) of 256 entries each:
+    the step with a zero byte is linear and one to one, so its inverse is too."""
+    states = np.arange(1 << 16, dtype=np.int64)
+    undo = np.empty(1 << 16, dtype=np.int64)
+    undo[_crc_step(states, np.zeros_like(states))] = states
+    low, high = np.arange(256, dtype=np.int64), np.arange(256, dtype=np.int64) << 8
+    lows, highs = [low], [high]
+    for _ in range(MAX_PAYLOAD):
+        low, high = undo[low], undo[high]
+        lows.append(low)
+        highs.append(high)
+    return np.concatenate(lows).astype(np.uint16), np.concatenate(highs).astype(np.uint16)
+
+
+_UNDO_LOW, _UNDO_HIGH = _zeros_undone()
+
+
+def body_rows(msg: MessageSpec, records: np.ndarray, width: int | None = None) -> np.ndarray:
+    """Untruncated payloads of `msg` records as rows of a uint8 array, zero-padded to `width` columns."""
+    n = len(records)
+    raw = np.ascontiguousarray(records, dtype=msg.dtype).view(np.uint8).reshape(n, msg.size)
+    if width is None or width == msg.size:
+        return raw
+    out = np.zeros((n, width), dtype=np.uint8)
+    out[:, : msg.size] = raw
     return out
 
 
 def frame_rows(
-    msg: MessageSpec, records: np.ndarray, seq: np.ndarray, sysid: np.ndarray, compid: np.ndarray,
-    incompat: np.ndarray,
+    bodies: np.ndarray, msg_id: np.ndarray, crc_extra: np.ndarray, seq: np.ndarray, sysid: np.ndarray,
+    compid: np.ndarray, incompat: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Frames of many records of `msg` at once, byte for byte what `frame` makes of each: rows of a uint8
-    array (frame k is row k's first lengths[k] bytes) and the lengths; seq, sysid, compid and incompat
-    are one per record.
+    """Many MAVLink 2 frames at once, byte for byte what `frame` makes of each: frame k is the first
+    lengths[k] bytes of row k of the uint8 array returned; row k of `bodies` is its untruncated payload
+    (zero-padded: messages of several types may share one call), the other arguments one per frame.
 
-    The simulator's telemetry path: numpy over all vehicles instead of one Python call per frame
-    (trailing zeros are cut and the CRC is a sum of per-byte table entries, both vectorized).
+    The simulator's telemetry path: numpy over every vehicle and stream instead of one Python call per
+    frame. Trailing zeros are cut by a search per row; the CRC, linear in the bytes for a given
+    length, is the CRC of as many zeros plus one table entry per (byte, distance from the end), each
+    column of bytes one numpy lookup.
     """
-    n, size = len(records), msg.size
-    body = np.ascontiguousarray(records, dtype=msg.dtype).view(np.uint8).reshape(n, size)
-    nonzero = body != 0
-    length = np.where(nonzero.any(axis=1), size - np.argmax(nonzero[:, ::-1], axis=1), 1)
-    rows = np.zeros((n, HEADER_LEN_V2 + size + CHECKSUM_LEN), dtype=np.uint8)
+    n, width = bodies.shape
+    # the cut: one past the last nonzero byte (at least one byte), by a reduction down the columns
+    cols = bodies.T.copy()
+    last = np.max((cols != 0) * np.arange(1, width + 1, dtype=np.uint8 if width < 255 else np.int64)[:, None],
+                  axis=0)
+    length = np.maximum(last, 1).astype(np.int64)
+    rows = np.zeros((n, HEADER_LEN_V2 + width + CHECKSUM_LEN), dtype=np.uint8)
     rows[:, 0] = STX_V2
     rows[:, 1] = length
     rows[:, 2] = incompat
     rows[:, 4] = seq
     rows[:, 5] = sysid
     rows[:, 6] = compid
-    rows[:, 7] = msg.id_low & 0xFF
-    rows[:, 8] = msg.id_low >> 8
-    rows[:, 9] = msg.id_high
-    rows[:, HEADER_LEN_V2 : HEADER_LEN_V2 + size] = body
-    # checked bytes: 9 header bytes after the start byte, the payload, the CRC extra; d counts from the end
-    dist = length[:, None] + 1 - np.arange(size)[None, :]
-    np.maximum(dist, 0, out=dist)  # past the cut every byte is zero, and zero adds nothing
-    table = _CRC_BY_DISTANCE_FLAT
-    at_end = (length + 8) * 256  # the flags byte stands length + 9 bytes from the end: d = length + 9
-    crc = _crc_base(msg)[length]
-    crc ^= table[at_end + 256 + rows[:, 2]]
-    crc ^= table[at_end - 256 + rows[:, 4]]
-    crc ^= table[at_end - 512 + rows[:, 5]]
-    crc ^= table[at_end - 768 + rows[:, 6]]
-    crc ^= np.bitwise_xor.reduce(table[dist * 256 + body], axis=1)
+    msg_id = np.asarray(msg_id, dtype=np.int64)
+    rows[:, 7] = msg_id & 0xFF
+    rows[:, 8] = (msg_id >> 8) & 0xFF
+    rows[:, 9] = msg_id >> 16
+    rows[:, HEADER_LEN_V2 : HEADER_LEN_V2 + width] = bodies
+    # the CRC state after the header and the whole zero-padded payload: a fixed length, so each column's
+    # byte adds a table entry of its own distance from the end; then the padding zeros are undone (the
+    # frame ends at its cut) and the CRC extra goes in
+    checked = rows[:, 1 : HEADER_LEN_V2 + width].T.copy()
+    total = len(checked)
+    state = np.full(n, _CRC_OF_ZEROS[total], dtype=np.uint16)
+    for c in range(total):
+        state ^= np.take(_CRC_BY_DISTANCE[total - c], checked[c])
+    pad = (width - length) * 256
+    state = _UNDO_LOW[pad + (state & 0xFF)] ^ _UNDO_HIGH[pad + (state >> 8)]
+    crc = _crc_step(state.astype(np.int64), np.asarray(crc_extra, dtype=np.int64))
     at = np.arange(n)
     rows[at, HEADER_LEN_V2 + length] = crc & 0xFF
     rows[at, HEADER_LEN_V2 + 1 + length] = crc >> 8
