@@ -348,7 +348,13 @@ class LinkPort:
         signer = self._signer
         assert signer is not None and self.security is not None
         self.security.counters.signed_out += len(frames)
-        self._queue([signer.append(f) for f in frames])
+        signed = signer.append_all(frames)
+        data = b"".join(signed)
+        if self._bundle or len(data) >= BUNDLE_BYTES:
+            self._queue(signed)
+            return
+        self.frames += len(signed)
+        self.top.send(TELEMETRY, data, self.clock_us())
 
     def _queue(self, frames: Sequence[bytes]) -> None:
         for frame in frames:

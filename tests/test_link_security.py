@@ -226,6 +226,27 @@ def test_the_fast_path_equals_signing_a_whole_frame():
     assert a.append(codec.frame(msg, body, 7, 3, 1, codec.INCOMPAT_SIGNED)) == b.sign(codec.frame(msg, body, 7, 3, 1))
 
 
+def test_signing_a_batch_equals_signing_frame_by_frame_and_pymavlink_verifies_it():
+    clock_a, clock_b = Clock(), Clock()
+    a, b = ls.Signer(KEY, 1, clock_a, clock_every=4), ls.Signer(KEY, 1, clock_b, clock_every=4)
+    msg = codec.spec("ATTITUDE")
+    frames = [codec.frame(msg, codec.payload(msg, {"time_boot_ms": k, "roll": 0.1 * k}), k, 3, 1,
+                          codec.INCOMPAT_SIGNED) for k in range(11)]
+    one_by_one = []
+    for batch in (frames[:3], frames[3:10], frames[10:]):
+        one_by_one += [a.append(f) for f in batch]
+        clock_a.t += 2.0
+        assert b.append_all(batch) == one_by_one[-len(batch):]
+        clock_b.t += 2.0
+    mav = parser(255, 190)
+    mav.signing.secret_key = KEY
+    mav.signing.link_id = 0
+    mav.signing.timestamp = ls.timestamp_of(NOW_S)
+    for f in one_by_one:  # pymavlink checks our signatures (and their timestamps' order)
+        m = mav.decode(bytearray(f))
+        assert m.get_type() == "ATTITUDE" and mav.signing.badsig_count == 0
+
+
 def test_review_counts_signed_frames_and_reads_the_runs_refusals():
     import numpy as np
 

@@ -243,6 +243,27 @@ class Signer:
         h.update(body)
         return body + h.digest()[:6]
 
+    def append_all(self, frames: Iterable[bytes]) -> list[bytes]:
+        """`append` of each frame in turn (the same timestamps and signatures), in one call: a link's
+        telemetry of one frame, signed without a method call per frame."""
+        base = self._hash
+        link_id = self._link_id
+        every = self.clock_every
+        ts, count = self.timestamp, self._count
+        out = []
+        for frame in frames:
+            ts += 1
+            count += 1
+            if count >= every:
+                count = 0
+                ts = max(ts, timestamp_of(self.clock_s()))
+            body = frame + link_id + ts.to_bytes(6, "little")
+            h = base.copy()
+            h.update(body)
+            out.append(body + h.digest()[:6])
+        self.timestamp, self._count = ts, count
+        return out
+
     def sign(self, frame: bytes) -> bytes:
         """The signed copy of one unsigned MAVLink 2 frame (flag set, CRC recomputed, 13 bytes added)."""
         if frame[0] != codec.STX_V2 or frame[2] & codec.INCOMPAT_SIGNED:
