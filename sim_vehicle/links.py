@@ -348,13 +348,11 @@ class LinkPort:
         signer = self._signer
         assert signer is not None and self.security is not None
         self.security.counters.signed_out += len(frames)
-        signed = signer.append_all(frames)
-        data = b"".join(signed)
-        if self._bundle or len(data) >= BUNDLE_BYTES:
-            self._queue(signed)
+        if self._bundle or sum(map(len, frames)) + codec.SIGNATURE_LEN * len(frames) >= BUNDLE_BYTES:
+            self._queue(signer.append_all(frames))
             return
-        self.frames += len(signed)
-        self.top.send(TELEMETRY, data, self.clock_us())
+        self.frames += len(frames)
+        self.top.send(TELEMETRY, signer.append_joined(frames), self.clock_us())
 
     def _queue(self, frames: Sequence[bytes]) -> None:
         for frame in frames:

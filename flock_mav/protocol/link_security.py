@@ -264,6 +264,28 @@ class Signer:
         self.timestamp, self._count = ts, count
         return out
 
+    def append_joined(self, frames: Iterable[bytes]) -> bytes:
+        """b"".join(append_all(frames)), built without making each signed frame on its own (one datagram)."""
+        base = self._hash
+        link_id = self._link_id
+        every = self.clock_every
+        ts, count = self.timestamp, self._count
+        parts: list[bytes] = []
+        add = parts.extend
+        for frame in frames:
+            ts += 1
+            count += 1
+            if count >= every:
+                count = 0
+                ts = max(ts, timestamp_of(self.clock_s()))
+            tail = link_id + ts.to_bytes(6, "little")
+            h = base.copy()
+            h.update(frame)
+            h.update(tail)
+            add((frame, tail, h.digest()[:6]))
+        self.timestamp, self._count = ts, count
+        return b"".join(parts)
+
     def sign(self, frame: bytes) -> bytes:
         """The signed copy of one unsigned MAVLink 2 frame (flag set, CRC recomputed, 13 bytes added)."""
         if frame[0] != codec.STX_V2 or frame[2] & codec.INCOMPAT_SIGNED:
