@@ -105,7 +105,8 @@ def build_parser() -> argparse.ArgumentParser:
     sec = p.add_argument_group("security (docs/security.md)")
     sec.add_argument("--signing-key", type=Path, metavar="FILE",
                      help="sign and verify every vehicle link with MAVLink 2 signing; FILE holds one passphrase "
-                     "line (the key is its SHA-256, as MAVProxy's `signing setup PASSPHRASE`), mode 600")
+                     "line (the key is its SHA-256, as MAVProxy's `signing setup PASSPHRASE`), mode 600; its "
+                     "folder is the vehicles' storage (a key set by SETUP_SIGNING: signing-vehicleNNN.key)")
     sec.add_argument("--unsigned-ground", action="store_true",
                      help="with --signing-key: ground links stay unsigned (MAVSDK 4 cannot sign) but each is "
                      "pinned to the one station that paired first")
@@ -134,6 +135,7 @@ def security_from_args(args: argparse.Namespace) -> Security:
         sysid_mygcs=args.sysid_mygcs,
         control_token=read_secret(args.control_token, "control token") if args.control_token is not None else None,
         insecure=args.insecure,
+        storage=args.signing_key.parent if args.signing_key is not None else None,  # the run folder
     )
 
 

@@ -19,6 +19,7 @@ from flock_mav.protocol import codec, units
 from flock_mav.protocol.dialect import mavlink
 from flock_mav.protocol.geodesy import TangentPlane
 from flock_mav.protocol.identity import AUTOPILOT_COMPID
+from flock_mav.protocol.link_security import StoredKey
 from flock_mav.protocol.modes import CopterMode, mode_name
 from sim_vehicle import fence, lifecycle, setpoints
 from sim_vehicle import mission_service as ms
@@ -145,6 +146,9 @@ class Autopilot:
         """The link each vehicle's latest mission upload came on (where its resends go)."""
         self.outbox: list[tuple[int, int | None, Reply]] = []
         """(vehicle, link or None for every link, reply) produced outside `handle` (by `update`)."""
+        self.key_stores: list[Any] = []
+        """Each vehicle's signing key storage (links.KeyStore), attached by the shell; none: SETUP_SIGNING
+        is refused."""
         self.refresh_limits()
 
     def _home_item(self, i: int) -> ms.MissionItem:
@@ -410,6 +414,37 @@ class Autopilot:
                 return []
             self._texts[(i, key)] = self.now_us
         return [reply("STATUSTEXT", everywhere=True, severity=severity, text=text[:50])]
+
+    def _on_setup_signing(self, i: int, m: Any, link: int, out: Handled) -> None:
+        """SETUP_SIGNING as ArduPilot takes it (GCS_Signing.cpp): never while armed; the key is stored, then
+        used on every link at once; all zeros with timestamp 0 turn signing off. Taken here only from the
+        ground station (SYSID_MYGCS) and, once the vehicle signs, only on a signed link (so the frame was
+        verified with the current key: an unsigned ground link cannot re-key the vehicle)."""
+        if not self._for_me(i, m.target_system, m.target_component):
+            return
+
+        def say(text: str, severity: int = R.MAV_SEVERITY_WARNING) -> None:
+            out.replies.extend(self.text(i, severity, text))
+
+        store = self.key_stores[i] if i < len(self.key_stores) else None
+        if store is None:
+            say("ERROR: Signing not supported on this link")
+        elif m.get_srcSystem() != int(self.params.get(i, "SYSID_MYGCS")):
+            say("ERROR: Signing setup only from the GCS")
+        elif store.signing() and not store.link_signed(link):
+            say("ERROR: Signing setup needs a signed link")
+        elif self.fleet.armed[i]:
+            say("ERROR: Won't setup signing when armed")
+        else:
+            key = StoredKey(bytes(m.secret_key), int(m.initial_timestamp))
+            try:
+                stored = store.setup(key)
+            except OSError:
+                say("ERROR: Failed to save signing key")
+                return
+            what = "Signing disabled" if key.disables else "Signing key set"
+            say(what if stored else what + " (not saved: no storage)",
+                R.MAV_SEVERITY_INFO if stored else R.MAV_SEVERITY_WARNING)
 
     # commands
     def _on_command_long(self, i: int, m: Any, link: int, out: Handled) -> None:
@@ -962,4 +997,5 @@ _HANDLERS: dict[str, Callable[[Autopilot, int, Any, int, Handled], None]] = {
     "MISSION_SET_CURRENT": Autopilot._on_mission_set_current,
     "MISSION_ACK": Autopilot._on_mission_ack,
     "TIMESYNC": Autopilot._on_timesync,
+    "SETUP_SIGNING": Autopilot._on_setup_signing,
 }

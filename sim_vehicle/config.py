@@ -234,7 +234,8 @@ class Security:
     unsigned_ground: ground links stay unsigned (MAVSDK 4 cannot sign) but pinned to one paired
     station; sysid_enforce / sysid_mygcs: ArduPilot's SYSID_ENFORCE and SYSID_MYGCS; control_token:
     every control request must carry it (None: the loopback control interface takes any local
-    client); insecure: allow a non-loopback `bind` without signing.
+    client); insecure: allow a non-loopback `bind` without signing; storage: the vehicles' storage
+    folder, where a key set by SETUP_SIGNING is kept (links.KeyStore; None: in memory only).
     """
 
     signing_key: bytes | None = field(default=None, repr=False)
@@ -243,6 +244,7 @@ class Security:
     sysid_mygcs: int = 255
     control_token: str | None = field(default=None, repr=False)
     insecure: bool = False
+    storage: Path | None = None
 
 
 def is_loopback(address: str) -> bool:

@@ -14,6 +14,7 @@ from __future__ import annotations
 import errno
 import socket
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Protocol
 
 import numpy as np
@@ -21,7 +22,7 @@ import numpy as np
 from flock_mav.errors import FlockMavError
 from flock_mav.protocol import codec
 from flock_mav.protocol.dialect import mavlink
-from flock_mav.protocol.link_security import LinkSecurity, SysidPolicy
+from flock_mav.protocol.link_security import LinkSecurity, StoredKey, SysidPolicy, load_stored_key, save_stored_key
 from flock_mav.protocol.tlog import TlogWriter
 from sim_vehicle.core import TELEMETRY
 
@@ -322,6 +323,12 @@ class LinkPort:
             return UNHEARD
         return PLAIN if self._signer is None else SIGNED
 
+    def set_key(self, key: bytes | None, timestamp: int = 0) -> None:
+        """Sign and verify with `key` from now on (None: unsigned): SETUP_SIGNING (KeyStore)."""
+        assert self.security is not None, "the swarm radio's ports have no security to re-key"
+        self.security.set_key(key, timestamp)
+        self._signer = self.security.signer
+
     def share_seq(self, seqs: np.ndarray, at: int) -> None:
         """Keep this link's sequence number in seqs[at] from now on (the bulk telemetry sender's array)."""
         ch = self.channel
@@ -450,3 +457,57 @@ class LinkPort:
         if tap is not None:
             for d in datagrams:
                 tap.add_datagram(d)
+
+
+def stored_key_path(storage: Path, index: int) -> Path:
+    """Where vehicle `index` keeps a key set by SETUP_SIGNING, in the vehicles' storage folder."""
+    return storage / f"signing-vehicle{index:03d}.key"
+
+
+class KeyStore:
+    """One vehicle's signing key storage, as ArduPilot's (GCS_Signing): a key set by SETUP_SIGNING goes to
+    every link of the vehicle at once and into storage (a file, owner-only), and a stored key is the
+    one the vehicle starts with. The all-zero key with timestamp 0 turns signing off.
+
+    A ground link left unsigned for MAVSDK (`unsigned_ground`) stays unsigned whatever the key.
+    """
+
+    def __init__(self, ports: Sequence[LinkPort], path: Path | None, unsigned_ground: bool = False) -> None:
+        from sim_vehicle.telemetry import LINK_GROUND
+
+        self.path = path
+        """The storage file (None: no storage; a key set then lasts as long as the process)."""
+        self.ports = list(ports)
+        self._keyed = [p for link, p in enumerate(self.ports) if not (unsigned_ground and link == LINK_GROUND)]
+
+    def link_signed(self, link: int) -> bool:
+        """Whether frames on `link` must be signed (so one that reached the vehicle was verified)."""
+        sec = self.ports[link].security
+        return sec is not None and sec.signed
+
+    def signing(self) -> bool:
+        """Whether any link of the vehicle requires signatures."""
+        return any(self.link_signed(link) for link in range(len(self.ports)))
+
+    def load(self) -> StoredKey | None:
+        """Start with the stored key, if storage holds one (KeyFileError if it is unreadable or exposed)."""
+        if self.path is None:
+            return None
+        key = load_stored_key(self.path)
+        if key is not None:
+            self._apply(key)
+        return key
+
+    def setup(self, key: StoredKey) -> bool:
+        """Apply a SETUP_SIGNING key to every link now and store it; False if there is no storage (or it
+        failed: OSError is left to the caller, the key not applied)."""
+        stored = False
+        if self.path is not None:
+            save_stored_key(self.path, key)
+            stored = True
+        self._apply(key)
+        return stored
+
+    def _apply(self, key: StoredKey) -> None:
+        for port in self._keyed:
+            port.set_key(None if key.disables else key.secret, key.timestamp)

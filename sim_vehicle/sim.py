@@ -37,7 +37,7 @@ from sim_vehicle.control_interface import ControlServer, Deferred
 from sim_vehicle.core import REPLY, SimCore
 from sim_vehicle.faults import Delayed, DialectOff, Lossy, Silenced, SnapshotsStopped
 from sim_vehicle.gcs_out import GcsOut
-from sim_vehicle.links import LinkPort, SinkEndpoint, Tap, UdpEndpoint, security_for
+from sim_vehicle.links import KeyStore, LinkPort, SinkEndpoint, Tap, UdpEndpoint, security_for, stored_key_path
 from sim_vehicle.state import Phase
 from sim_vehicle.swarm_radio import SwarmRadio
 from sim_vehicle.telemetry import LINK_COMPANION, LINK_GROUND, LINK_NAMES, swarm_tlog_name
@@ -154,6 +154,11 @@ class Simulation:
                           security_for(sec.signing_key, sec.unsigned_ground, policy, link, time.time))
                  for link, ep in enumerate(pair)]
             )
+            # SETUP_SIGNING: the vehicle's key storage (a stored key is the one it starts with)
+            store = KeyStore(self.ports[i], stored_key_path(sec.storage, i) if sec.storage else None,
+                             sec.unsigned_ground)
+            store.load()
+            core.autopilot.key_stores.append(store)
             if not c.perception.dialect:
                 self.ports[i][LINK_COMPANION].wrap(DialectOff)
             if c.perception.telemetry:

@@ -13,6 +13,7 @@ The secret key is SHA-256 of a passphrase, as MAVProxy's `signing setup PASSPHRA
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import secrets
@@ -106,6 +107,53 @@ def write_key(path: str | Path) -> Path:
     with os.fdopen(fd, "w", encoding="ascii") as f:
         f.write(secrets.token_hex(32) + "\n")
     return p
+
+
+@dataclass(frozen=True)
+class StoredKey:
+    """A vehicle's signing key as its storage keeps it (ArduPilot's SigningKey): the secret and the
+    timestamp it came with. An all-zero secret with timestamp 0 means signing off."""
+
+    secret: bytes = field(repr=False)
+    timestamp: int
+
+    @property
+    def disables(self) -> bool:
+        """Whether this is the all-zero key with timestamp 0 (SETUP_SIGNING's "signing off")."""
+        return self.timestamp == 0 and not any(self.secret)
+
+
+def save_stored_key(path: str | Path, key: StoredKey) -> Path:
+    """Write a vehicle's stored key (one line: secret in hex, timestamp), owner-only from its creation,
+    replacing any earlier one whole (a crash leaves the old or the new, never half)."""
+    p = Path(path)
+    tmp = p.with_name(p.name + ".tmp")
+    with contextlib.suppress(FileNotFoundError):
+        tmp.unlink()
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    with os.fdopen(fd, "w", encoding="ascii") as f:
+        f.write(f"{key.secret.hex()} {key.timestamp}\n")
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, p)
+    return p
+
+
+def load_stored_key(path: str | Path) -> StoredKey | None:
+    """A vehicle's stored key, or None if it has none; KeyFileError if the file is readable by others
+    or not what save_stored_key writes."""
+    p = Path(path)
+    if not p.exists():
+        return None
+    line = read_secret(p, "stored signing key")
+    parts = line.split()
+    try:
+        secret, timestamp = bytes.fromhex(parts[0]), int(parts[1])
+    except (ValueError, IndexError):
+        raise KeyFileError(f"stored signing key {p}: not a hex secret and a timestamp") from None
+    if len(secret) != SECRET_LEN or len(parts) != 2 or timestamp < 0:
+        raise KeyFileError(f"stored signing key {p}: not a {SECRET_LEN}-byte secret and a timestamp")
+    return StoredKey(secret, timestamp)
 
 
 def timestamp_of(unix_s: float) -> int:
@@ -348,8 +396,13 @@ class LinkSecurity:
                  require_signed: bool = True) -> None:
         """require_signed False (with a key): sign what leaves, take what arrives signed or not (a link
         whose far end cannot sign: the swarm radio's fixes)."""
-        self.signer = Signer(key, link_id, clock_s, clock_every) if key is not None else None
-        self.verifier = Verifier(key, clock_s) if key is not None and require_signed else None
+        self.link_id = link_id
+        self.clock_s = clock_s
+        self.clock_every = clock_every
+        self.require_signed = require_signed
+        self.signer: Signer | None = None
+        self.verifier: Verifier | None = None
+        self.set_key(key)
         self.policy = policy
         self.clock_s = clock_s
         self.pin = pin
@@ -362,6 +415,17 @@ class LinkSecurity:
     def signed(self) -> bool:
         """Whether this link requires signatures."""
         return self.verifier is not None
+
+    def set_key(self, key: bytes | None, timestamp: int = 0) -> None:
+        """Sign and verify with `key` from now on (None: unsigned); what leaves is stamped after
+        `timestamp` (SETUP_SIGNING's initial timestamp) or the clock, whichever is later. A new key
+        starts new streams: the old key's replay state means nothing to it."""
+        if key is None:
+            self.signer = self.verifier = None
+            return
+        self.signer = Signer(key, self.link_id, self.clock_s, self.clock_every)
+        self.signer.timestamp = max(0, timestamp - 1)
+        self.verifier = Verifier(key, self.clock_s) if self.require_signed else None
 
     def outbound(self, frame: bytes) -> bytes:
         """A frame about to leave: signed on a signed link, unchanged otherwise."""
