@@ -696,10 +696,12 @@ class Autopilot:
         out.setpoint = SetpointAnswer(tuple(float(c) for c in t.pos) if t.pos is not None else None)
 
     def _inside_fence(self, i: int, local: tuple[float, float, float]) -> bool:
-        if not self.params.get(i, "FENCE_ENABLE"):
+        if not self.fleet.fence_enabled[i]:  # FENCE_ENABLE, as refresh_limits copied it
             return True
-        centre = self.fleet.home_pos_ne[i] - self.fleet.home_ne[i]
-        return math.hypot(local[0] - centre[0], local[1] - centre[1]) <= self.params.get(
+        f = self.fleet
+        north = float(f.home_pos_ne[i, 0] - f.home_ne[i, 0])
+        east = float(f.home_pos_ne[i, 1] - f.home_ne[i, 1])
+        return math.hypot(local[0] - north, local[1] - east) <= self.params.get(
             i, "FENCE_RADIUS") and -local[2] <= self.params.get(i, "FENCE_ALT_MAX")
 
     def _apply_target(self, i: int, pos: Any, vel: Any, acc: Any, yaw: float | None, mask: int) -> None:
@@ -712,7 +714,8 @@ class Autopilot:
         f.v_mode[i] = V_ALTITUDE
         if pos is not None:
             f.h_mode[i] = H_POSITION
-            f.target_ne[i] = f.home_ne[i] + (pos[0], pos[1])
+            f.target_ne[i, 0] = f.home_ne[i, 0] + pos[0]  # element by element: no temporary arrays
+            f.target_ne[i, 1] = f.home_ne[i, 1] + pos[1]
             f.target_alt_m[i] = max(-pos[2], 0.0)
             if vel is not None:
                 f.target_vel_ne[i] = (vel[0], vel[1])
