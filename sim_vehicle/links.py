@@ -2,11 +2,13 @@
 
 Outbound: the core hands a payload to its LinkPort, which frames it (the link's own sequence
 numbers), signs it on a signed link, and passes it down the chain of wrappers (faults.py) to the
-endpoint. Inbound: each datagram is first judged by the link's security (flock_mav/protocol/
-link_security.py: signature, accepted system ids, pairing), then goes up the chain before it is
-decoded. A UDP endpoint streams to the peers its security paired (senders of valid frames from
-accepted ids, never of noise), plus any ground-station out (gcs_out.py: one socket shared by
-every vehicle, `--out udp:HOST:PORT`).
+endpoint; telemetry comes already framed in bulk (telemetry.TelemetrySender: `send_joined`,
+`send_framed`), and a link nobody hears is not sent any. A vehicle's KeyStore changes its links'
+key on SETUP_SIGNING and keeps the key in the vehicle's storage. Inbound: each datagram is first
+judged by the link's security (flock_mav/protocol/link_security.py: signature, accepted system
+ids, pairing), then goes up the chain before it is decoded. A UDP endpoint streams to the peers
+its security paired (senders of valid frames from accepted ids, never of noise), plus any
+ground-station out (gcs_out.py: one socket shared by every vehicle, `--out udp:HOST:PORT`).
 """
 
 from __future__ import annotations

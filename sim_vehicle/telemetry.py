@@ -2,7 +2,8 @@
 
 Each stream has a default rate; SET_MESSAGE_INTERVAL and REQUEST_DATA_STREAM change it per link
 (as ArduPilot does per channel). Vehicles at the same rate are due in the same frame, so one
-numpy pass builds a message for all of them.
+numpy pass builds a message for all of them, and one more frames every message due in that frame
+(TelemetrySender, codec.frame_rows): one datagram per link, no Python call per message.
 """
 
 from __future__ import annotations
@@ -363,8 +364,10 @@ class TelemetrySender:
         self.rates = rates
         self.builder = builder
         self.fleet = fleet
-        self.bulk: bool | None = None
-        """Whether the ports take bulk datagrams (found on the first frame; tests may set it False)."""
+        self.bulk = True
+        """False: frame one message at a time even where the ports could take bulk datagrams (tests)."""
+        self._checked: list[list[Any]] | None = None
+        self._can_bulk = False
         self.skipped = 0
         """Frames not encoded because nobody listened to their link."""
 
@@ -402,9 +405,10 @@ class TelemetrySender:
         due = self._due(now_us)
         if not due:
             return
-        if self.bulk is None:
-            self.bulk = all(hasattr(p, "telemetry_mode") for pair in ports for p in pair)
-        if not self.bulk:
+        if self._checked is not ports:  # links.LinkPort can; the core's tests' recording ports cannot
+            self._checked = ports
+            self._can_bulk = all(hasattr(p, "telemetry_mode") for pair in ports for p in pair)
+        if not (self.bulk and self._can_bulk):
             self._send_each(due, ports, now_us)
             return
         self._send_bulk(due, ports, now_us)

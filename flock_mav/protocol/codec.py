@@ -2,7 +2,8 @@
 
 The wire layout of each message (field order, struct format, CRC extra) comes from the generated
 dialect module, so this file holds no message definitions. Encoding here is about four times
-faster than pymavlink's `pack` and gives byte-identical frames (tests check this); decoding
+faster than pymavlink's `pack` and gives byte-identical frames (tests check this), and `frame_rows`
+frames thousands at once in numpy (the simulator's telemetry), byte for byte the same; decoding
 delegates to pymavlink's `decode`, frame by frame, so one bad frame never hides the next.
 """
 
