@@ -19,6 +19,7 @@ from flock_mav.protocol import codec, units
 from flock_mav.protocol.dialect import mavlink
 from flock_mav.protocol.geodesy import TangentPlane
 from flock_mav.protocol.identity import AUTOPILOT_COMPID
+from flock_mav.protocol.link_security import StoredKey
 from flock_mav.protocol.modes import CopterMode, mode_name
 from sim_vehicle import fence, lifecycle, setpoints
 from sim_vehicle import mission_service as ms
@@ -66,7 +67,9 @@ FTP_NAK = 129
 FTP_ERROR_FILE_NOT_FOUND = 10
 STATUSTEXT_REPEAT_US = 1_000_000
 AUTO = int(CopterMode.AUTO)
-_AIRBORNE = [int(p) for p in AIRBORNE]
+_AIRBORNE = np.zeros(len(Phase), dtype=bool)
+_AIRBORNE[[int(p) for p in AIRBORNE]] = True
+"""Whether each phase (index) is airborne: a lookup, cheaper each frame than np.isin."""
 
 
 @dataclass(frozen=True)
@@ -143,6 +146,9 @@ class Autopilot:
         """The link each vehicle's latest mission upload came on (where its resends go)."""
         self.outbox: list[tuple[int, int | None, Reply]] = []
         """(vehicle, link or None for every link, reply) produced outside `handle` (by `update`)."""
+        self.key_stores: list[Any] = []
+        """Each vehicle's signing key storage (links.KeyStore), attached by the shell; none: SETUP_SIGNING
+        is refused."""
         self.refresh_limits()
 
     def _home_item(self, i: int) -> ms.MissionItem:
@@ -355,7 +361,7 @@ class Autopilot:
         if not f.fence_enabled.any() and not f.fence_breach.any():
             return
         p = self.params
-        flying = np.isin(f.phase, _AIRBORNE) & f.fence_enabled
+        flying = _AIRBORNE[f.phase] & f.fence_enabled
         bits = fence.breaches(f.pos_ne - f.home_pos_ne, f.alt_m, p.column("FENCE_RADIUS"),
                               p.column("FENCE_ALT_MAX"), flying)
         new = np.flatnonzero((bits & ~f.fence_breach) != 0)
@@ -408,6 +414,37 @@ class Autopilot:
                 return []
             self._texts[(i, key)] = self.now_us
         return [reply("STATUSTEXT", everywhere=True, severity=severity, text=text[:50])]
+
+    def _on_setup_signing(self, i: int, m: Any, link: int, out: Handled) -> None:
+        """SETUP_SIGNING as ArduPilot takes it (GCS_Signing.cpp): never while armed; the key is stored, then
+        used on every link at once; all zeros with timestamp 0 turn signing off. Taken here only from the
+        ground station (SYSID_MYGCS) and, once the vehicle signs, only on a signed link (so the frame was
+        verified with the current key: an unsigned ground link cannot re-key the vehicle)."""
+        if not self._for_me(i, m.target_system, m.target_component):
+            return
+
+        def say(text: str, severity: int = R.MAV_SEVERITY_WARNING) -> None:
+            out.replies.extend(self.text(i, severity, text))
+
+        store = self.key_stores[i] if i < len(self.key_stores) else None
+        if store is None:
+            say("ERROR: Signing not supported on this link")
+        elif m.get_srcSystem() != int(self.params.get(i, "SYSID_MYGCS")):
+            say("ERROR: Signing setup only from the GCS")
+        elif store.signing() and not store.link_signed(link):
+            say("ERROR: Signing setup needs a signed link")
+        elif self.fleet.armed[i]:
+            say("ERROR: Won't setup signing when armed")
+        else:
+            key = StoredKey(bytes(m.secret_key), int(m.initial_timestamp))
+            try:
+                stored = store.setup(key)
+            except OSError:
+                say("ERROR: Failed to save signing key")
+                return
+            what = "Signing disabled" if key.disables else "Signing key set"
+            say(what if stored else what + " (not saved: no storage)",
+                R.MAV_SEVERITY_INFO if stored else R.MAV_SEVERITY_WARNING)
 
     # commands
     def _on_command_long(self, i: int, m: Any, link: int, out: Handled) -> None:
@@ -659,10 +696,12 @@ class Autopilot:
         out.setpoint = SetpointAnswer(tuple(float(c) for c in t.pos) if t.pos is not None else None)
 
     def _inside_fence(self, i: int, local: tuple[float, float, float]) -> bool:
-        if not self.params.get(i, "FENCE_ENABLE"):
+        if not self.fleet.fence_enabled[i]:  # FENCE_ENABLE, as refresh_limits copied it
             return True
-        centre = self.fleet.home_pos_ne[i] - self.fleet.home_ne[i]
-        return math.hypot(local[0] - centre[0], local[1] - centre[1]) <= self.params.get(
+        f = self.fleet
+        north = float(f.home_pos_ne[i, 0] - f.home_ne[i, 0])
+        east = float(f.home_pos_ne[i, 1] - f.home_ne[i, 1])
+        return math.hypot(local[0] - north, local[1] - east) <= self.params.get(
             i, "FENCE_RADIUS") and -local[2] <= self.params.get(i, "FENCE_ALT_MAX")
 
     def _apply_target(self, i: int, pos: Any, vel: Any, acc: Any, yaw: float | None, mask: int) -> None:
@@ -675,7 +714,8 @@ class Autopilot:
         f.v_mode[i] = V_ALTITUDE
         if pos is not None:
             f.h_mode[i] = H_POSITION
-            f.target_ne[i] = f.home_ne[i] + (pos[0], pos[1])
+            f.target_ne[i, 0] = f.home_ne[i, 0] + pos[0]  # element by element: no temporary arrays
+            f.target_ne[i, 1] = f.home_ne[i, 1] + pos[1]
             f.target_alt_m[i] = max(-pos[2], 0.0)
             if vel is not None:
                 f.target_vel_ne[i] = (vel[0], vel[1])
@@ -960,4 +1000,5 @@ _HANDLERS: dict[str, Callable[[Autopilot, int, Any, int, Handled], None]] = {
     "MISSION_SET_CURRENT": Autopilot._on_mission_set_current,
     "MISSION_ACK": Autopilot._on_mission_ack,
     "TIMESYNC": Autopilot._on_timesync,
+    "SETUP_SIGNING": Autopilot._on_setup_signing,
 }

@@ -2,11 +2,13 @@
 
 Outbound: the core hands a payload to its LinkPort, which frames it (the link's own sequence
 numbers), signs it on a signed link, and passes it down the chain of wrappers (faults.py) to the
-endpoint. Inbound: each datagram is first judged by the link's security (flock_mav/protocol/
-link_security.py: signature, accepted system ids, pairing), then goes up the chain before it is
-decoded. A UDP endpoint streams to the peers its security paired (senders of valid frames from
-accepted ids, never of noise), plus any ground-station out (gcs_out.py: one socket shared by
-every vehicle, `--out udp:HOST:PORT`).
+endpoint; telemetry comes already framed in bulk (telemetry.TelemetrySender: `send_joined`,
+`send_framed`), and a link nobody hears is not sent any. A vehicle's KeyStore changes its links'
+key on SETUP_SIGNING and keeps the key in the vehicle's storage. Inbound: each datagram is first
+judged by the link's security (flock_mav/protocol/link_security.py: signature, accepted system
+ids, pairing), then goes up the chain before it is decoded. A UDP endpoint streams to the peers
+its security paired (senders of valid frames from accepted ids, never of noise), plus any
+ground-station out (gcs_out.py: one socket shared by every vehicle, `--out udp:HOST:PORT`).
 """
 
 from __future__ import annotations
@@ -14,12 +16,15 @@ from __future__ import annotations
 import errno
 import socket
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Protocol
+
+import numpy as np
 
 from flock_mav.errors import FlockMavError
 from flock_mav.protocol import codec
 from flock_mav.protocol.dialect import mavlink
-from flock_mav.protocol.link_security import LinkSecurity, SysidPolicy
+from flock_mav.protocol.link_security import LinkSecurity, StoredKey, SysidPolicy, load_stored_key, save_stored_key
 from flock_mav.protocol.tlog import TlogWriter
 from sim_vehicle.core import TELEMETRY
 
@@ -146,7 +151,7 @@ class UdpEndpoint:
 
 
 class SinkEndpoint:
-    """A link that encodes and counts but sends nothing (benchmarks); always has a listener."""
+    """A link that encodes and counts but sends nothing (benchmarks); it counts as a listener unless told not to."""
 
     def __init__(self) -> None:
         self.sent = 0
@@ -154,6 +159,8 @@ class SinkEndpoint:
         self.port = 0
         self.peers: list[tuple[str, int]] = []
         self.tap: Tap | None = None
+        self.listener = True
+        """False: a link with no peer (benchmarks: what skipping unheard links saves)."""
 
     def send(self, kind: int, frame: bytes, now_us: int) -> None:
         if self.tap is not None:
@@ -168,7 +175,7 @@ class SinkEndpoint:
         return []
 
     def open_for(self, kind: int) -> bool:
-        return True
+        return self.listener
 
     def close(self) -> None:
         pass
@@ -184,6 +191,31 @@ def security_for(signing_key: bytes | None, unsigned_ground: bool, policy: Sysid
     key = None if ground and unsigned_ground else signing_key
     return LinkSecurity(key, link, policy, clock_s, pin=ground and unsigned_ground and signing_key is not None,
                         clock_every=SIGNER_CLOCK_EVERY)
+
+
+UNHEARD, PLAIN, SIGNED = 0, 1, 2
+"""LinkPort.telemetry_mode: nobody listens, unsigned, signed."""
+
+
+class SharedSeqChannel(codec.Channel):
+    """A Channel whose sequence number is an element of a shared array, so that numpy can number the
+    frames of every link at once (telemetry.TelemetrySender) while replies still go one by one."""
+
+    __slots__ = ("_at", "_seqs")
+
+    def __init__(self, sysid: int, compid: int, seqs: np.ndarray, at: int) -> None:
+        self._seqs = seqs
+        self._at = at
+        self.sysid = sysid
+        self.compid = compid
+
+    @property  # type: ignore[override]
+    def seq(self) -> int:
+        return int(self._seqs[self._at])
+
+    @seq.setter
+    def seq(self, value: int) -> None:
+        self._seqs[self._at] = value
 
 
 BUNDLE_BYTES = 1200
@@ -280,6 +312,66 @@ class LinkPort:
         if batch:
             self.top.send(kind, b"".join(batch), self.clock_us())
 
+    @property
+    def signs(self) -> bool:
+        """Whether what this port sends is signed."""
+        return self._signer is not None
+
+    def telemetry_mode(self) -> int:
+        """How telemetry sent now leaves: UNHEARD (nobody could get it: no peer or out, no tlog, no fault
+        wrapper, which may hold it or draw on its random numbers; so it need not be encoded), PLAIN or SIGNED."""
+        ep = self.endpoint
+        if self.top is ep and ep.tap is None and not ep.open_for(TELEMETRY):
+            return UNHEARD
+        return PLAIN if self._signer is None else SIGNED
+
+    def set_key(self, key: bytes | None, timestamp: int = 0) -> None:
+        """Sign and verify with `key` from now on (None: unsigned): SETUP_SIGNING (KeyStore)."""
+        assert self.security is not None, "the swarm radio's ports have no security to re-key"
+        self.security.set_key(key, timestamp)
+        self._signer = self.security.signer
+
+    def share_seq(self, seqs: np.ndarray, at: int) -> None:
+        """Keep this link's sequence number in seqs[at] from now on (the bulk telemetry sender's array)."""
+        ch = self.channel
+        self.channel = SharedSeqChannel(ch.sysid, ch.compid, seqs, at)
+
+    def send_joined(self, data: bytes, count: int) -> None:
+        """Telemetry framed elsewhere (telemetry.TelemetrySender): `count` unsigned frames of this port's
+        channel joined, sent as send() and flush() would have sent them one by one."""
+        if self._bundle or len(data) >= BUNDLE_BYTES:
+            frames = []
+            start = 0
+            for _ in range(count):
+                s, total = codec.next_candidate(data, start)
+                frames.append(data[s : s + total])
+                start = s + total
+            self._queue(frames)
+            return
+        self.frames += count
+        self.top.send(TELEMETRY, data, self.clock_us())
+
+    def send_framed(self, frames: Sequence[bytes]) -> None:
+        """Telemetry framed elsewhere with the signed flag set: signed here, in order, then sent as
+        send() and flush() would have sent it."""
+        signer = self._signer
+        assert signer is not None and self.security is not None
+        self.security.counters.signed_out += len(frames)
+        if self._bundle or sum(map(len, frames)) + codec.SIGNATURE_LEN * len(frames) >= BUNDLE_BYTES:
+            self._queue(signer.append_all(frames))
+            return
+        self.frames += len(frames)
+        self.top.send(TELEMETRY, signer.append_joined(frames), self.clock_us())
+
+    def _queue(self, frames: Sequence[bytes]) -> None:
+        for frame in frames:
+            self.frames += 1
+            self._bundle.append(frame)
+            self._bundle_bytes += len(frame)
+            if self._bundle_bytes >= BUNDLE_BYTES:
+                self.flush()
+        self.flush()
+
     def flush(self) -> None:
         """Send the bundled telemetry as one datagram."""
         if self._bundle:
@@ -367,3 +459,57 @@ class LinkPort:
         if tap is not None:
             for d in datagrams:
                 tap.add_datagram(d)
+
+
+def stored_key_path(storage: Path, index: int) -> Path:
+    """Where vehicle `index` keeps a key set by SETUP_SIGNING, in the vehicles' storage folder."""
+    return storage / f"signing-vehicle{index:03d}.key"
+
+
+class KeyStore:
+    """One vehicle's signing key storage, as ArduPilot's (GCS_Signing): a key set by SETUP_SIGNING goes to
+    every link of the vehicle at once and into storage (a file, owner-only), and a stored key is the
+    one the vehicle starts with. The all-zero key with timestamp 0 turns signing off.
+
+    A ground link left unsigned for MAVSDK (`unsigned_ground`) stays unsigned whatever the key.
+    """
+
+    def __init__(self, ports: Sequence[LinkPort], path: Path | None, unsigned_ground: bool = False) -> None:
+        from sim_vehicle.telemetry import LINK_GROUND
+
+        self.path = path
+        """The storage file (None: no storage; a key set then lasts as long as the process)."""
+        self.ports = list(ports)
+        self._keyed = [p for link, p in enumerate(self.ports) if not (unsigned_ground and link == LINK_GROUND)]
+
+    def link_signed(self, link: int) -> bool:
+        """Whether frames on `link` must be signed (so one that reached the vehicle was verified)."""
+        sec = self.ports[link].security
+        return sec is not None and sec.signed
+
+    def signing(self) -> bool:
+        """Whether any link of the vehicle requires signatures."""
+        return any(self.link_signed(link) for link in range(len(self.ports)))
+
+    def load(self) -> StoredKey | None:
+        """Start with the stored key, if storage holds one (KeyFileError if it is unreadable or exposed)."""
+        if self.path is None:
+            return None
+        key = load_stored_key(self.path)
+        if key is not None:
+            self._apply(key)
+        return key
+
+    def setup(self, key: StoredKey) -> bool:
+        """Apply a SETUP_SIGNING key to every link now and store it; False if there is no storage (or it
+        failed: OSError is left to the caller, the key not applied)."""
+        stored = False
+        if self.path is not None:
+            save_stored_key(self.path, key)
+            stored = True
+        self._apply(key)
+        return stored
+
+    def _apply(self, key: StoredKey) -> None:
+        for port in self._keyed:
+            port.set_key(None if key.disables else key.secret, key.timestamp)

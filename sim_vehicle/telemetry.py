@@ -2,12 +2,14 @@
 
 Each stream has a default rate; SET_MESSAGE_INTERVAL and REQUEST_DATA_STREAM change it per link
 (as ArduPilot does per channel). Vehicles at the same rate are due in the same frame, so one
-numpy pass builds a message for all of them.
+numpy pass builds a message for all of them, and one more frames every message due in that frame
+(TelemetrySender, codec.frame_rows): one datagram per link, no Python call per message.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -346,3 +348,150 @@ def data_stream_streams(group: int) -> list[int]:
     if group == mavlink.MAV_DATA_STREAM_ALL:
         return [k for k, s in enumerate(STREAMS) if s.group >= 0]
     return [k for k, s in enumerate(STREAMS) if s.group == group]
+
+
+class TelemetrySender:
+    """Sends the telemetry due each frame: records built once per stream for every vehicle due, and on
+    links whose ports can take whole datagrams (links.LinkPort) framed in bulk (codec.frame_rows) with
+    one datagram per port, byte for byte what framing each message on its own gives.
+
+    A link nobody listens to (links.LinkPort.telemetry_mode: no peer, no out, no tlog, no fault wrapper)
+    encodes nothing; its sequence numbers still move on as if it had sent, so a peer that comes later
+    sees what it always did.
+    """
+
+    def __init__(self, rates: StreamRates, builder: TelemetryBuilder, fleet: FleetState) -> None:
+        self.rates = rates
+        self.builder = builder
+        self.fleet = fleet
+        self.bulk = True
+        """False: frame one message at a time even where the ports could take bulk datagrams (tests)."""
+        self._checked: list[list[Any]] | None = None
+        self._can_bulk = False
+        self.skipped = 0
+        """Frames not encoded because nobody listened to their link."""
+
+    def _due(self, now_us: int) -> list[tuple[int, np.ndarray, np.ndarray, np.ndarray]]:
+        """(stream, vehicles, rows of them due on the ground link, on the companion link) of each stream due."""
+        if now_us < self.rates.min_due_us.min():
+            return []  # most frames: nothing due on any link
+        f = self.fleet
+        live = ~f.crashed
+        guided = f.mode == int(CopterMode.GUIDED)
+        out = []
+        for s, stream in enumerate(STREAMS):
+            due_g = self.rates.due(LINK_GROUND, s, now_us)
+            due_c = self.rates.due(LINK_COMPANION, s, now_us)
+            if not len(due_g) and not len(due_c):
+                continue
+            same = len(due_g) == len(due_c) and (due_g == due_c).all()
+            union = due_g if same else np.union1d(due_g, due_c)
+            mask = live[union] & (guided[union] if stream.guided_only else True)
+            union = union[mask]
+            if not len(union):
+                continue
+            picks = []
+            for due in (due_g, due_c):
+                if len(due) == len(union) and (due == union).all():
+                    picks.append(np.arange(len(union)))
+                else:
+                    pos = np.minimum(np.searchsorted(union, due), len(union) - 1)
+                    picks.append(pos[union[pos] == due])
+            out.append((s, union, picks[0], picks[1]))
+        return out
+
+    def send(self, ports: list[list[Any]], now_us: int) -> None:
+        """Send (and flush) the telemetry due at now_us on every vehicle's two links."""
+        due = self._due(now_us)
+        if not due:
+            return
+        if self._checked is not ports:  # links.LinkPort can; the core's tests' recording ports cannot
+            self._checked = ports
+            self._can_bulk = all(hasattr(p, "telemetry_mode") for pair in ports for p in pair)
+        if not (self.bulk and self._can_bulk):
+            self._send_each(due, ports, now_us)
+            return
+        self._send_bulk(due, ports, now_us)
+
+    def _send_each(self, due: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]], ports: list[list[Any]],
+                   now_us: int) -> None:
+        """Any Port: one payload per message, then a flush of every port that got one."""
+        from sim_vehicle.core import TELEMETRY  # the core imports this module
+        touched: dict[int, None] = {}
+        for s, union, pick_g, pick_c in due:
+            name = STREAMS[s].name
+            spec = codec.spec(name)
+            payloads = codec.payloads(spec, self.builder.build(name, union, now_us))
+            for link, pick in ((LINK_GROUND, pick_g), (LINK_COMPANION, pick_c)):
+                vehicles = union[pick].tolist()
+                for v, k in zip(vehicles, pick.tolist(), strict=True):
+                    ports[v][link].send(TELEMETRY, spec, payloads[k])
+                touched.update(dict.fromkeys(2 * v + link for v in vehicles))
+        for key in touched:
+            ports[key // 2][key % 2].flush()
+
+    def _bind(self, ports: list[list[Any]]) -> None:
+        """Take the ports' sequence numbers into one array and note their fixed ids (once per set of ports)."""
+        flat = [p for pair in ports for p in pair]  # key 2 * vehicle + link
+        self._ports = ports
+        self._flat = flat
+        self._seqs = np.array([p.channel.seq for p in flat], dtype=np.int64)
+        self._sysid = np.array([p.channel.sysid for p in flat], dtype=np.int64)
+        self._compid = np.array([p.channel.compid for p in flat], dtype=np.int64)
+        for key, p in enumerate(flat):
+            p.share_seq(self._seqs, key)
+
+    def _send_bulk(self, due: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]], ports: list[list[Any]],
+                   now_us: int) -> None:
+        if getattr(self, "_ports", None) is not ports:
+            self._bind(ports)
+        flat = self._flat
+        keys = np.concatenate([np.concatenate((2 * union[pg], 2 * union[pc] + 1)) for _, union, pg, pc in due])
+        touched = np.unique(keys)
+        mode = np.zeros(len(flat), dtype=np.int64)  # links.UNHEARD, PLAIN or SIGNED
+        mode[touched] = [flat[k].telemetry_mode() for k in touched.tolist()]
+        # the k-th frame of a port this frame has sequence number seq0 + k (its frames go in stream order)
+        order = np.argsort(keys, kind="stable")
+        sorted_keys = keys[order]
+        occurrence = np.empty(len(keys), dtype=np.int64)
+        occurrence[order] = np.arange(len(keys)) - np.searchsorted(sorted_keys, sorted_keys, side="left")
+        seqs = self._seqs
+        seq_all = (seqs[keys] + occurrence) & 0xFF
+        seqs[touched] = (seqs[touched] + np.bincount(keys, minlength=len(flat))[touched]) & 0xFF
+        keep = mode[keys] != 0
+        if not keep.all():
+            self.skipped += int(len(keys) - keep.sum())
+            if not keep.any():
+                return
+        # every frame of this frame, all streams together: payload rows, padded to the widest
+        specs = [codec.spec(STREAMS[s].name) for s, _, _, _ in due]
+        width = max(spec.size for spec in specs)
+        bodies = np.zeros((len(keys), width), dtype=np.uint8)
+        msg_id = np.empty(len(keys), dtype=np.int64)
+        crc_extra = np.empty(len(keys), dtype=np.int64)
+        at = 0
+        for spec, (_, union, pick_g, pick_c) in zip(specs, due, strict=True):
+            picks = np.concatenate((pick_g, pick_c))
+            end = at + len(picks)
+            if keep[at:end].any():
+                records = self.builder.build(spec.name, union, now_us)[picks]
+                bodies[at:end, : spec.size] = records.view(np.uint8).reshape(len(picks), spec.size)
+            msg_id[at:end] = spec.msg_id
+            crc_extra[at:end] = spec.crc_extra
+            at = end
+        order = order[keep[order]]  # by port, each port's frames in stream order; unheard links dropped
+        k = keys[order]
+        signed = mode == 2
+        rows, lengths = codec.frame_rows(bodies[order], msg_id[order], crc_extra[order], seq_all[order],
+                                         self._sysid[k], self._compid[k], signed[k])
+        flat_bytes = rows[np.arange(rows.shape[1])[None, :] < lengths[:, None]].tobytes()
+        ends = np.cumsum(lengths)
+        port_keys, port_first = np.unique(k, return_index=True)
+        port_last = np.append(port_first[1:], len(k)) - 1
+        starts = (ends - lengths).tolist()
+        ends_l = ends.tolist()
+        for key, a, b in zip(port_keys.tolist(), port_first.tolist(), port_last.tolist(), strict=True):
+            if signed[key]:
+                flat[key].send_framed([flat_bytes[starts[j] : ends_l[j]] for j in range(a, b + 1)])
+            else:
+                flat[key].send_joined(flat_bytes[starts[a] : ends_l[b]], b - a + 1)

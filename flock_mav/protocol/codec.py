@@ -2,7 +2,8 @@
 
 The wire layout of each message (field order, struct format, CRC extra) comes from the generated
 dialect module, so this file holds no message definitions. Encoding here is about four times
-faster than pymavlink's `pack` and gives byte-identical frames (tests check this); decoding
+faster than pymavlink's `pack` and gives byte-identical frames (tests check this), and `frame_rows`
+frames thousands at once in numpy (the simulator's telemetry), byte for byte the same; decoding
 delegates to pymavlink's `decode`, frame by frame, so one bad frame never hides the next.
 """
 
@@ -109,6 +110,113 @@ def frame(msg: MessageSpec, payload: bytes, seq: int, sysid: int, compid: int, i
     head_body = _HEADER_AFTER_STX.pack(len(body), incompat, 0, seq & 0xFF, sysid, compid, msg.id_low,
                                        msg.id_high) + body
     return b"\xfd" + head_body + _CRC.pack(_mcrf4xx(head_body + msg.crc_extra_byte))
+
+
+def _crc_distance_table() -> np.ndarray:
+    """D[d, b]: what byte b adds to a frame's CRC (X.25, as mcrf4xx) when it stands d bytes from the end
+    of the checked bytes (d = 1: the last), the CRC being linear in the bytes for a fixed length."""
+    rows = HEADER_LEN_V2 + MAX_PAYLOAD + 2
+    table = np.zeros((rows, 256), dtype=np.uint16)
+    byte = np.arange(256, dtype=np.uint16)  # the byte itself, then the zeros after it
+    crc = np.zeros(256, dtype=np.uint16)  # from state 0: the linear part alone
+    for d in range(1, rows):
+        tmp = (byte ^ (crc & 0xFF)) & 0xFF
+        tmp = (tmp ^ (tmp << 4)) & 0xFF
+        crc = (crc >> 8) ^ (tmp << 8) ^ (tmp << 3) ^ (tmp >> 4)
+        table[d] = crc
+        byte = np.zeros(256, dtype=np.uint16)
+    return table
+
+
+_CRC_BY_DISTANCE = _crc_distance_table()
+
+
+_CRC_OF_ZEROS = np.array([_mcrf4xx(bytes(m)) for m in range(len(_CRC_BY_DISTANCE))], dtype=np.uint16)
+"""The CRC of m zero bytes (index m)."""
+
+
+def _crc_step(crc: np.ndarray, byte: np.ndarray) -> np.ndarray:
+    """One byte more into CRC states (X.25, as mcrf4xx), elementwise."""
+    tmp = (byte ^ (crc & 0xFF)) & 0xFF
+    tmp = (tmp ^ (tmp << 4)) & 0xFF
+    return ((crc >> 8) ^ (tmp << 8) ^ (tmp << 3) ^ (tmp >> 4)) & 0xFFFF
+
+
+def _zeros_undone() -> tuple[np.ndarray, np.ndarray]:
+    """U[z] undoes z zero bytes fed to a CRC state, as two tables (low byte, high byte) of 256 entries each:
+    the step with a zero byte is linear and one to one, so its inverse is too."""
+    states = np.arange(1 << 16, dtype=np.int64)
+    undo = np.empty(1 << 16, dtype=np.int64)
+    undo[_crc_step(states, np.zeros_like(states))] = states
+    low, high = np.arange(256, dtype=np.int64), np.arange(256, dtype=np.int64) << 8
+    lows, highs = [low], [high]
+    for _ in range(MAX_PAYLOAD):
+        low, high = undo[low], undo[high]
+        lows.append(low)
+        highs.append(high)
+    return np.concatenate(lows).astype(np.uint16), np.concatenate(highs).astype(np.uint16)
+
+
+_UNDO_LOW, _UNDO_HIGH = _zeros_undone()
+
+
+def body_rows(msg: MessageSpec, records: np.ndarray, width: int | None = None) -> np.ndarray:
+    """Untruncated payloads of `msg` records as rows of a uint8 array, zero-padded to `width` columns."""
+    n = len(records)
+    raw = np.ascontiguousarray(records, dtype=msg.dtype).view(np.uint8).reshape(n, msg.size)
+    if width is None or width == msg.size:
+        return raw
+    out = np.zeros((n, width), dtype=np.uint8)
+    out[:, : msg.size] = raw
+    return out
+
+
+def frame_rows(
+    bodies: np.ndarray, msg_id: np.ndarray, crc_extra: np.ndarray, seq: np.ndarray, sysid: np.ndarray,
+    compid: np.ndarray, incompat: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Many MAVLink 2 frames at once, byte for byte what `frame` makes of each: frame k is the first
+    lengths[k] bytes of row k of the uint8 array returned; row k of `bodies` is its untruncated payload
+    (zero-padded: messages of several types may share one call), the other arguments one per frame.
+
+    The simulator's telemetry path: numpy over every vehicle and stream instead of one Python call per
+    frame. Trailing zeros are cut by a search per row; the CRC, linear in the bytes for a given
+    length, is the CRC of as many zeros plus one table entry per (byte, distance from the end), each
+    column of bytes one numpy lookup.
+    """
+    n, width = bodies.shape
+    # the cut: one past the last nonzero byte (at least one byte), by a reduction down the columns
+    cols = bodies.T.copy()
+    last = np.max((cols != 0) * np.arange(1, width + 1, dtype=np.uint8 if width < 255 else np.int64)[:, None],
+                  axis=0)
+    length = np.maximum(last, 1).astype(np.int64)
+    rows = np.zeros((n, HEADER_LEN_V2 + width + CHECKSUM_LEN), dtype=np.uint8)
+    rows[:, 0] = STX_V2
+    rows[:, 1] = length
+    rows[:, 2] = incompat
+    rows[:, 4] = seq
+    rows[:, 5] = sysid
+    rows[:, 6] = compid
+    msg_id = np.asarray(msg_id, dtype=np.int64)
+    rows[:, 7] = msg_id & 0xFF
+    rows[:, 8] = (msg_id >> 8) & 0xFF
+    rows[:, 9] = msg_id >> 16
+    rows[:, HEADER_LEN_V2 : HEADER_LEN_V2 + width] = bodies
+    # the CRC state after the header and the whole zero-padded payload: a fixed length, so each column's
+    # byte adds a table entry of its own distance from the end; then the padding zeros are undone (the
+    # frame ends at its cut) and the CRC extra goes in
+    checked = rows[:, 1 : HEADER_LEN_V2 + width].T.copy()
+    total = len(checked)
+    state = np.full(n, _CRC_OF_ZEROS[total], dtype=np.uint16)
+    for c in range(total):
+        state ^= np.take(_CRC_BY_DISTANCE[total - c], checked[c])
+    pad = (width - length) * 256
+    state = _UNDO_LOW[pad + (state & 0xFF)] ^ _UNDO_HIGH[pad + (state >> 8)]
+    crc = _crc_step(state.astype(np.int64), np.asarray(crc_extra, dtype=np.int64))
+    at = np.arange(n)
+    rows[at, HEADER_LEN_V2 + length] = crc & 0xFF
+    rows[at, HEADER_LEN_V2 + 1 + length] = crc >> 8
+    return rows, length + HEADER_LEN_V2 + CHECKSUM_LEN
 
 
 def payload(msg: MessageSpec, fields: Mapping[str, Any]) -> bytes:
