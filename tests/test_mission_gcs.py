@@ -18,11 +18,11 @@ from pathlib import Path
 
 import pymavlink
 import pytest
+from mission_proc import RunProc, write_mission
 from pymavlink import mavutil
 
 from flock_mav.protocol.dialect import mavlink, parser
 from flock_mav.protocol.tlog import read_messages, read_records
-from tests.mission_proc import RunProc, write_mission
 
 BIN = Path(sys.executable).parent
 N = 3
