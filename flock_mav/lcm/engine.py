@@ -9,6 +9,7 @@ are and stay visible. Every event can go to a JSON Lines trace with the true glo
 
 from __future__ import annotations
 
+import gc
 import heapq
 import math
 import time
@@ -28,11 +29,13 @@ from flock_mav.lcm.layouts import make_layout
 from flock_mav.lcm.trace import TRACE_FORMAT, TRACE_VERSION, TraceSink
 from flock_mav.memory_corruption import corrupt_memory
 from flock_mav.obstacles import Obstacle
-from flock_mav.schedule import LOOK, Adversary, ReplayScheduler, Scheduler, make_scheduler, realized_k
+from flock_mav.schedule import LOOK, Adversary, RealizedK, ReplayScheduler, Scheduler, make_scheduler
 
 WAIT, LOOKED, MOVING = 0, 1, 2
 MATCH_TOL_M = 1e-6
 """A reported point within this of a seen robot is that robot (reports copy snapshot points)."""
+_NONE = np.zeros((0, 2))
+_NONE.setflags(write=False)
 
 
 @dataclass
@@ -48,48 +51,96 @@ class RunResult:
 
 class _World:
     """True global state of the robots. A robot Moving since t0 for `dur` from `base` at velocity
-    `vel` is at base + vel * clip(t - t0, 0, dur); a resting robot has vel = 0."""
+    `vel` is at base + vel * clip(t - t0, 0, dur); a resting robot has vel = 0. The arrays are
+    updated row by row at each Move start and end, so a Look interpolates every robot at once."""
 
     def __init__(self, start: np.ndarray) -> None:
         n = len(start)
         self.pos = start.astype(np.float64).copy()  # resting positions (start of the current Move)
         self.mv_to = self.pos.copy()
         self.vel = np.zeros((n, 2))
+        self.speed = np.zeros(n)
         self.t0 = np.zeros(n)
         self.dur = np.zeros(n)
         self.moving = np.zeros(n, dtype=bool)
         self.n_moving = 0
+        self._buf = np.empty(n)
+        self._at_t = math.nan
+        self._at: np.ndarray = self.pos
+        self.version = 0
+        """Bumped at every change of motion: positions at a time are cached until the next one."""
 
     def at(self, t: float) -> np.ndarray:
-        """Positions of all robots at time t (robots mid-move interpolated)."""
+        """Positions of all robots at time t (robots mid-move interpolated). Read-only: the array
+        is shared with later calls at the same t until the next change of motion."""
         if not self.n_moving:
             return self.pos
-        return self.pos + self.vel * np.clip(t - self.t0, 0.0, self.dur)[:, None]
+        if t == self._at_t:
+            return self._at
+        buf = self._buf
+        np.subtract(t, self.t0, out=buf)
+        np.maximum(buf, 0.0, out=buf)
+        np.minimum(buf, self.dur, out=buf)  # the clip to [0, dur], as np.clip computes it
+        out = self.vel * buf[:, None]
+        out += self.pos
+        self._at_t, self._at = t, out
+        return out
 
-    def start_move(self, r: int, end: np.ndarray, t0: float, t1: float) -> None:
+    def start_move(self, r: int, end: tuple[float, float], t0: float, t1: float) -> None:
         """Robot r leaves its resting position at t0 and arrives at `end` at t1."""
         self.mv_to[r] = end
         self.t0[r] = t0
         self.dur[r] = t1 - t0
-        self.vel[r] = (end - self.pos[r]) / (t1 - t0) if t1 > t0 else 0.0
+        if t1 > t0:
+            px, py = self.pos[r].tolist()
+            vx, vy = (end[0] - px) / (t1 - t0), (end[1] - py) / (t1 - t0)
+            self.vel[r] = (vx, vy)
+            self.speed[r] = math.hypot(vx, vy)
+        else:
+            self.vel[r] = 0.0
+            self.speed[r] = 0.0
         if not self.moving[r]:
             self.n_moving += 1
         self.moving[r] = True
         if t1 <= t0:
             self.pos[r] = end
+        self._at_t = math.nan
+        self.version += 1
 
-    def stop(self, r: int, where: np.ndarray) -> None:
+    def stop(self, r: int, where: np.ndarray | tuple[float, float]) -> None:
         """Robot r rests at `where` from now on (Move ended, or crashed mid-move)."""
         self.pos[r] = where
         self.vel[r] = 0.0
+        self.speed[r] = 0.0
         self.dur[r] = 0.0
         if self.moving[r]:
             self.n_moving -= 1
         self.moving[r] = False
+        self._at_t = math.nan
+        self.version += 1
+
+
+def _threat_times(dist: np.ndarray, speed: np.ndarray, t: float, radius: float) -> np.ndarray:
+    """Per pair `dist` apart at time t, their speeds summing to at most `speed` until either starts a
+    new Move: a time before which the pair surely stays farther apart than `radius` (t if within)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        wait = np.fmax((dist - radius) / speed, 0.0)  # 0/0 (resting, within): fmax gives 0
+    return wait + (t - 1e-9 * (1.0 + abs(t)))
 
 
 class _Separation:
-    """Closest approach between robots over continuous time (motions are linear between events)."""
+    """Closest approach between robots over continuous time (motions are linear between events).
+
+    Every interval between two events is checked as if each moving robot were compared with every
+    other robot (the pair nearest over the interval is noted), but only pairs that can come within
+    the current threshold (the closest approach so far, or collision distance) are computed: each
+    pair carries a threat time, before which it surely stays farther apart (their distance shrinks at
+    most at the sum of their speeds, which a Move's end only lowers), recomputed when either robot
+    starts a Move; an interval ending before the earliest threat time of a moving robot is skipped.
+    """
+
+    MARGIN = 1e-9
+    """Threat distances are widened by this (relative and in m), far above the rounding of d."""
 
     def __init__(self, world: _World, enabled: bool, collision_m: float) -> None:
         self.world = world
@@ -100,8 +151,17 @@ class _Separation:
         self.pair: tuple[int, int] = (-1, -1)
         self.collisions: list[dict[str, Any]] = []
         self._t = 0.0
-        if enabled and len(world.pos) > 1:
+        n = len(world.pos)
+        self._active = enabled and n > 1
+        if self._active:
             self._static_check(world.pos, 0.0)
+            self._safe = np.full((n, n), np.inf)  # threat time of each pair, symmetric, inf diagonal
+            self._rowmin = np.full(n, np.inf)  # at most each row's minimum
+            self._next = math.inf  # at most the earliest threat time of a pair with a moving robot
+
+    def _radius(self) -> float:
+        thr = max(self.min_m, self.collision_m)
+        return thr * (1.0 + self.MARGIN) + self.MARGIN
 
     def _static_check(self, p: np.ndarray, t: float) -> None:
         d = np.sqrt(((p[:, None, :] - p[None, :, :]) ** 2).sum(axis=-1))
@@ -117,28 +177,62 @@ class _Separation:
             if not last or last["robots"] != [min(i, j), max(i, j)] or t - last["t"] > 1e-9:
                 self.collisions.append({"t": t, "robots": [min(i, j), max(i, j)], "distance_m": d})
 
-    def advance(self, t: float) -> None:
-        """Check the interval since the last call, during which motions did not change."""
-        if not self.enabled or t <= self._t:
-            self._t = max(self._t, t)
+    def started(self, r: int, t: float) -> None:
+        """Robot r started a Move at t (the world already holds it): its pairs' threat times."""
+        if not self._active:
             return
         w = self.world
-        movers = np.flatnonzero(w.moving)
-        if len(movers) and len(w.pos) > 1:
-            ta = self._t
-            pa = w.at(ta)
-            v = w.vel
-            rel_p = pa[None, :, :] - pa[movers][:, None, :]
-            rel_v = v[None, :, :] - v[movers][:, None, :]
-            vv = (rel_v**2).sum(axis=-1)
-            pv = (rel_p * rel_v).sum(axis=-1)
-            tau = np.clip(np.where(vv > 0, -pv / np.where(vv > 0, vv, 1.0), 0.0), 0.0, t - ta)
-            closest = rel_p + rel_v * tau[..., None]
-            d = np.sqrt((closest**2).sum(axis=-1))
-            d[np.arange(len(movers)), movers] = np.inf
-            a, b = np.unravel_index(int(np.argmin(d)), d.shape)
-            self._note(float(d[a, b]), ta + float(tau[a, b]), int(movers[a]), int(b))
+        p = w.at(t)
+        rel = p - p[r]
+        row = _threat_times(np.hypot(rel[:, 0], rel[:, 1]), w.speed + w.speed[r], t, self._radius())
+        row[r] = np.inf
+        self._safe[r] = row
+        self._safe[:, r] = row
+        rowmin = self._rowmin
+        np.minimum(rowmin, row, out=rowmin)
+        first = float(row.min())
+        rowmin[r] = first
+        self._next = min(self._next, first)
+
+    def advance(self, t: float) -> None:
+        """Check the interval since the last call, during which motions did not change."""
+        if not self._active or t <= self._t:
+            self._t = max(self._t, t)
+            return
+        if self._next <= t and self.world.n_moving:
+            self._check(self._t, t)
         self._t = t
+
+    def _check(self, ta: float, t: float) -> None:
+        w = self.world
+        movers = np.flatnonzero(w.moving)
+        sub = self._safe[movers]
+        rows, b = np.nonzero(sub <= t)  # row-major: the order of the check over all pairs
+        if not len(rows):
+            self._rowmin[movers] = sub.min(axis=1)
+            self._next = float(self._rowmin[movers].min())
+            return
+        a = movers[rows]
+        pa = w.at(ta)
+        v = w.vel
+        rel_p = pa[b] - pa[a]
+        rel_v = v[b] - v[a]
+        vv = (rel_v**2).sum(axis=-1)
+        pv = (rel_p * rel_v).sum(axis=-1)
+        tau = np.clip(np.where(vv > 0, -pv / np.where(vv > 0, vv, 1.0), 0.0), 0.0, t - ta)
+        closest = rel_p + rel_v * tau[..., None]
+        d = np.sqrt((closest**2).sum(axis=-1))
+        i = int(np.argmin(d))
+        self._note(float(d[i]), ta + float(tau[i]), int(a[i]), int(b[i]))
+        # the pairs just computed: threat times from where they are at t, against the new threshold
+        rel = w.at(t)
+        rel = rel[b] - rel[a]
+        new = _threat_times(np.hypot(rel[:, 0], rel[:, 1]), w.speed[a] + w.speed[b], t, self._radius())
+        self._safe[a, b] = new
+        self._safe[b, a] = new
+        touched = np.unique(np.concatenate((a, b)))
+        self._rowmin[touched] = self._safe[touched].min(axis=1)
+        self._next = float(self._rowmin[movers].min())
 
 
 def build_snapshot(
@@ -167,8 +261,8 @@ def build_snapshot(
             near = [q for q in near if float(np.hypot(*(q - me))) <= sensing_range_m]
         obstacle_points = np.array(near, dtype=np.float64).reshape(-1, 2) - offset
     else:
-        obstacle_points = np.zeros((0, 2))
-    frame_path = path - offset if path is not None and len(path) else np.zeros((0, 2))
+        obstacle_points = _NONE
+    frame_path = path - offset if path is not None and len(path) else _NONE
     return Snapshot(points, own, obstacle_points, frame_path), order
 
 
@@ -233,15 +327,15 @@ class _Run:
         self.sep = _Separation(self.world, cfg.separation, float(cfg.extra.get("collision_m", EPS_M)))
         self.sink = TraceSink(cfg.trace, cfg.keep_events)
         self.tracing = self.sink.active
-        self.phase = np.zeros(n, dtype=np.int8)
-        self.crashed = np.zeros(n, dtype=bool)
-        self.activations = np.zeros(n, dtype=np.int64)
+        self.phase = [WAIT] * n
+        self.crashed = [False] * n
+        self.activations = [0] * n
         self.memory: list[Any] = [None if self.alg.oblivious else self.alg.initial_memory(self.params)
                                   for _ in range(n)]
         self.snap: list[tuple[Snapshot, np.ndarray] | None] = [None] * n
         self.move_ends: list[tuple[float, int, int]] = []
-        self.move_seq = np.zeros(n, dtype=np.int64)
-        self.looks: list[tuple[float, int]] = []
+        self.move_seq = [0] * n
+        self.kt = RealizedK(n)
         self.total_looks = 0
         self.t = 0.0
         self.crash_at_t = sorted((c.at_time, c.robot) for c in cfg.crashes if c.at_time is not None)
@@ -257,13 +351,19 @@ class _Run:
                        "corruptions": 0}
         self.path = np.asarray(cfg.path, dtype=np.float64).reshape(-1, 2)
         self.obstacles = cfg.obstacles
-        self._sorted_version = -1
-        self._version = 0
-        self._order = np.arange(n)
+        self.sensing_range_m = cfg.sensing_range_m
+        self.delta_m = cfg.delta_m
+        self._sorted_version: tuple[int, float | None] = (-1, None)
+        self._order = np.lexsort((start[:, 1], start[:, 0]))
 
     # -- time and faults -------------------------------------------------------------------------
     def _advance(self, t: float) -> None:
         """Apply every Move end, timed crash and corruption start due at or before t, in time order."""
+        ends = self.move_ends
+        if (not ends or ends[0][0] > t) and not self.crash_at_t and not self.corrupt_starts:
+            self.sep.advance(t)
+            self.t = max(self.t, t)
+            return
         while True:
             nxt = math.inf
             kind = ""
@@ -279,7 +379,7 @@ class _Run:
             self.t = max(self.t, nxt)
             if kind == "end":
                 t_end, r, seq = heapq.heappop(self.move_ends)
-                if seq == self.move_seq[r] and self.world.moving[r] and not self.crashed[r]:
+                if seq == self.move_seq[r] and self.phase[r] == MOVING and not self.crashed[r]:
                     self._end_move(r, t_end)
             elif kind == "crash":
                 t_c, r = self.crash_at_t.pop(0)
@@ -300,12 +400,11 @@ class _Run:
         moving = bool(w.moving[r])
         if moving:
             w.stop(r, w.at(t)[r].copy())
-            self._version += 1
         self.crashed[r] = True
         self.phase[r] = WAIT
         self.scheduler.retire(r)
         entry = {"t": t, "robot": r, "position": w.pos[r].tolist(), "moving": moving,
-                 "activations": int(self.activations[r])}
+                 "activations": self.activations[r]}
         self.crash_log.append(entry)
         if self.tracing:
             self.sink.emit({"t": t, "event": "crash", **{k: v for k, v in entry.items() if k != "t"}})
@@ -320,8 +419,7 @@ class _Run:
 
     def _end_move(self, r: int, t: float) -> None:
         w = self.world
-        w.stop(r, w.mv_to[r].copy())
-        self._version += 1
+        w.stop(r, w.mv_to[r])
         self.phase[r] = WAIT
         if self.tracing:
             self.sink.emit({"t": t, "event": "move_end", "robot": r, "position": w.pos[r].tolist()})
@@ -330,27 +428,37 @@ class _Run:
                 self._corrupt(r, t, case)
 
     # -- the cycle -------------------------------------------------------------------------------
+    def _sorted(self, now: np.ndarray, t: float) -> np.ndarray:
+        """Lexicographic (x, y) order of `now`, updated from the previous one: between two Looks few
+        robots pass one another, and a strictly increasing x makes the order the lexsort's."""
+        w = self.world
+        key = (w.version, t if w.n_moving else None)
+        if key == self._sorted_version:
+            return self._order
+        order = self._order
+        xs = now[:, 0][order]
+        if len(xs) > 1 and not (xs[1:] > xs[:-1]).all():
+            perm = np.argsort(xs, kind="stable")
+            order, xs = order[perm], xs[perm]
+            if not (xs[1:] > xs[:-1]).all():  # equal x: y decides, as in the lexsort
+                order = np.lexsort((now[:, 1], now[:, 0]))
+        self._order = order
+        self._sorted_version = key
+        return order
+
     def _look(self, r: int, t: float) -> None:
         if self.phase[r] != WAIT:
             raise ParameterError("schedule", f"robot {r} Looks at t={t} before its previous Move ended")
         self.total_looks += 1
         self.activations[r] += 1
-        self.looks.append((t, r))
-        w = self.world
-        now = w.at(t)
-        if w.n_moving:
-            order = np.lexsort((now[:, 1], now[:, 0]))
-        else:
-            if self._sorted_version != self._version:
-                self._order = np.lexsort((now[:, 1], now[:, 0]))
-                self._sorted_version = self._version
-            order = self._order
-        snapshot, order = build_snapshot(now, r, self.offsets[r], order, self.cfg.sensing_range_m,
+        self.kt.look(t, r)
+        now = self.world.at(t)
+        snapshot, order = build_snapshot(now, r, self.offsets[r], self._sorted(now, t), self.sensing_range_m,
                                          self.obstacles, self.path)
         self.snap[r] = (snapshot, order)
         self.phase[r] = LOOKED
         if self.tracing:
-            self.sink.emit({"t": t, "event": "look", "robot": r, "activation": int(self.activations[r]),
+            self.sink.emit({"t": t, "event": "look", "robot": r, "activation": self.activations[r],
                             "positions": now.tolist(), "seen": len(order)})
 
     def _compute_and_move(self, r: int, t: float, t_end: float, fraction: float) -> None:
@@ -362,40 +470,51 @@ class _Run:
         self.snap[r] = None
         result = self.alg.step(snapshot, self.memory[r], self.params)
         self.memory[r] = result.memory
+        w = self.world
         # back to the world as a displacement from where the robot is (it has not moved since its
         # Look): a coordinate the robot keeps (Algorithm 3's y) stays exactly what it was, instead of
-        # picking up the rounding of (y - offset) + offset (docs/thesis-notes.md, ties at EPS_M)
-        dest = self.world.pos[r] + (np.asarray(result.destination, dtype=np.float64) - snapshot.own)
-        if dest.shape != (2,) or not (math.isfinite(dest[0]) and math.isfinite(dest[1])):
-            raise ParameterError("destination", f"{self.alg.name} returned a non-finite destination", dest)
-        w = self.world
-        start = w.pos[r].copy()
-        dx, dy = float(dest[0] - start[0]), float(dest[1] - start[1])
-        dist = math.hypot(dx, dy)
-        if dist <= self.cfg.delta_m or fraction >= 1.0:
-            end, s = dest, 1.0
+        # picking up the rounding of (y - offset) + offset (docs/thesis-notes.md, ties at EPS_M).
+        # Per coordinate in Python floats: the same IEEE operations as on the (2,) arrays.
+        sx, sy = w.pos[r].tolist()
+        d = np.asarray(result.destination, dtype=np.float64)
+        own = snapshot.own
+        if d.shape != (2,) or np.shape(own) != (2,):
+            dest = w.pos[r] + (d - own)
+            raise ParameterError("destination", f"{self.alg.name} returned a malformed destination", dest)
+        (ddx, ddy), (ox, oy) = d.tolist(), own.tolist()
+        destx, desty = sx + (ddx - ox), sy + (ddy - oy)
+        if not (math.isfinite(destx) and math.isfinite(desty)):
+            raise ParameterError("destination", f"{self.alg.name} returned a non-finite destination",
+                                 [destx, desty])
+        dist = math.hypot(destx - sx, desty - sy)
+        delta = self.delta_m
+        if dist <= delta or fraction >= 1.0:
+            end, s = (destx, desty), 1.0
         else:
-            s = max(fraction, self.cfg.delta_m / dist)
-            end = start + (dest - start) * s
+            s = max(fraction, delta / dist)
+            end = (sx + (destx - sx) * s, sy + (desty - sy) * s)
         if self.tracing:
-            self.sink.emit({"t": t, "event": "compute", "robot": r, "activation": int(self.activations[r]),
-                            "destination": dest.tolist(),
+            self.sink.emit({"t": t, "event": "compute", "robot": r, "activation": self.activations[r],
+                            "destination": [destx, desty],
                             "report": self._map_report(result.report, snapshot, order, self.offsets[r])})
-        self.counts["moves"] += 1
+        counts = self.counts
+        counts["moves"] += 1
         if dist == 0.0:
-            self.counts["zero_moves"] += 1
+            counts["zero_moves"] += 1
         if s < 1.0:
-            self.counts["early_stops"] += 1
-        if s < 1.0 and s * dist + 1e-12 < min(self.cfg.delta_m, dist):
-            self.counts["assumption1_violations"] += 1
+            counts["early_stops"] += 1
+            if s * dist + 1e-12 < min(delta, dist):
+                counts["assumption1_violations"] += 1
         self.sep.advance(t)
-        w.start_move(r, end, t, max(t_end, t))
+        t1 = max(t_end, t)
+        w.start_move(r, end, t, t1)
+        self.sep.started(r, t)
         self.phase[r] = MOVING
-        self.move_seq[r] += 1
-        heapq.heappush(self.move_ends, (max(t_end, t), r, int(self.move_seq[r])))
+        seq = self.move_seq[r] = self.move_seq[r] + 1
+        heapq.heappush(self.move_ends, (t1, r, seq))
         if self.tracing:
-            self.sink.emit({"t": t, "event": "move_start", "robot": r, "from": start.tolist(),
-                            "to": end.tolist(), "t_end": t_end, "fraction": fraction})
+            self.sink.emit({"t": t, "event": "move_start", "robot": r, "from": [sx, sy],
+                            "to": list(end), "t_end": t_end, "fraction": fraction})
 
     def _map_report(self, report: Report | None, snapshot: Snapshot, order: np.ndarray,
                     offset: np.ndarray) -> dict[str, Any] | None:
@@ -428,6 +547,17 @@ class _Run:
         return out
 
     def execute(self) -> RunResult:
+        # events and traces hold no reference cycles: the collector would only rescan the growing
+        # list of kept events (most of the cost of keep_events), so it pauses during the run
+        collecting = gc.isenabled()
+        gc.disable()
+        try:
+            return self._execute()
+        finally:
+            if collecting:
+                gc.enable()
+
+    def _execute(self) -> RunResult:
         cfg = self.cfg
         wall0 = time.perf_counter()
         if self.tracing:
@@ -474,12 +604,12 @@ class _Run:
             if self.tracing:
                 self.sink.emit({"t": self.t, "event": "summary", **summary})
             self.sink.close()
-        return RunResult(cfg, summary, self.sink.events, self.world.pos.copy(), self.crashed.copy())
+        return RunResult(cfg, summary, self.sink.events, self.world.pos.copy(), np.array(self.crashed, dtype=bool))
 
     def _drain(self) -> None:
         """After the last Look: let robots that have looked complete Compute and Move (no new Looks)."""
         budget = 100 * self.cfg.n + 100
-        while (self.phase == LOOKED).any() and budget > 0:
+        while LOOKED in self.phase and budget > 0:
             budget -= 1
             ev = self.scheduler.next_event()
             if ev is None:
@@ -491,8 +621,9 @@ class _Run:
 
     def _summary(self, wall_s: float) -> dict[str, Any]:
         cfg = self.cfg
-        live = ~self.crashed
-        rk = realized_k(self.looks, cfg.n) if self.looks else 0
+        live = ~np.asarray(self.crashed, dtype=bool)
+        activations = np.asarray(self.activations, dtype=np.int64)
+        rk = self.kt.value() if self.total_looks else 0
         return {
             "algorithm": self.alg.name,
             "model": cfg.model,
@@ -501,8 +632,8 @@ class _Run:
             "seed": cfg.seed,
             "adversary": cfg.adversary if cfg.schedule is None else "replay",
             "activations": self.total_looks,
-            "activations_per_robot_min": int(self.activations[live].min()) if live.any() else 0,
-            "activations_per_robot_max": int(self.activations.max()) if cfg.n else 0,
+            "activations_per_robot_min": int(activations[live].min()) if live.any() else 0,
+            "activations_per_robot_max": int(activations.max()) if cfg.n else 0,
             "realized_k": rk,
             "k_respected": (rk <= cfg.k) if cfg.model != "fsync" else rk <= 1,
             "t_end": self.t,
