@@ -9,12 +9,16 @@ adversary bends (one robot as slow as k allows, bursts, long Compute phases).
 from __future__ import annotations
 
 import heapq
+import math
 
 import numpy as np
 
 from flock_mav.schedule.adversary import Adversary
 from flock_mav.schedule.events import LOOK, MOVE, ScheduleEvent
 from flock_mav.schedule.kbound import LookLedger
+
+_NAN = float("nan")
+_event = ScheduleEvent._make
 
 SLOW_FACTOR = 1e3
 """A `slow` robot's waits are this many times longer: it Looks only when the k-bound forces it."""
@@ -45,7 +49,7 @@ class AsyncScheduler:
         self._k = k
         self._means = (mean_wait, mean_compute, mean_move)
         self._stop_p = stop_probability
-        self._speed = np.exp(rng.uniform(0.0, np.log(max(speed_spread, 1.0)), size=n))
+        self._speed = np.exp(rng.uniform(0.0, np.log(max(speed_spread, 1.0)), size=n)).tolist()
         self._groups: list[list[int]] = self._make_groups(n)
         self._group_of = {r: g for g, members in enumerate(self._groups) for r in members}
         self._heap: list[tuple[float, int, int, str, int]] = []  # (t, seq, group, kind, token)
@@ -56,6 +60,8 @@ class AsyncScheduler:
         self._seq = 0
         self._out: list[ScheduleEvent] = []
         self._burst = (0, 0)
+        self._factor = [self._wait_factor(g) for g in range(len(self._groups))]
+        """Each group's wait factor, except under `burst`, where it changes with the burster."""
         for g in range(len(self._groups)):
             self._push(float(rng.exponential(mean_wait)) * self._wait_factor(g), g, LOOK)
 
@@ -77,22 +83,24 @@ class AsyncScheduler:
             return SLOW_FACTOR
         if kind == "burst":
             return 0.01 if lead == self._burst[0] else 100.0
-        return 1.0 / float(self._speed[lead])
+        return 1.0 / self._speed[lead]
 
     def _draw(self, mean: float, g: int) -> float:
-        if self._exp_i >= len(self._exp):
+        i = self._exp_i
+        if i >= len(self._exp):
             self._exp = self._rng.exponential(1.0, size=4096).tolist()
-            self._exp_i = 0
-        x = self._exp[self._exp_i]
-        self._exp_i += 1
+            i = 0
+        self._exp_i = i + 1
+        x = self._exp[i] * mean
         # strictly positive so that no robot does two things at one instant
-        return max(x * mean, 1e-6) * self._wait_factor(g)
+        return (x if x > 1e-6 else 1e-6) * (self._factor[g] if self._adv.kind != "burst" else self._wait_factor(g))
 
     def retire(self, robot: int) -> None:
         self._ledger.retire(robot)
         g = self._group_of.get(robot)
         if g is not None:
             self._groups[g] = [r for r in self._groups[g] if r != robot]
+            self._factor[g] = self._wait_factor(g)
         self._out = [e for e in self._out if e.robot != robot]
         if self._adv.kind == "burst" and self._burst[0] == robot:
             self._next_burster()
@@ -125,28 +133,30 @@ class AsyncScheduler:
             elif all(self._ledger.may_look(r) for r in members):
                 self._blocked.discard(g)
                 # strictly after t: a Look at the same instant would share i's interval end
-                self._push(float(np.nextafter(t, np.inf)), g, LOOK)
+                self._push(math.nextafter(t, math.inf), g, LOOK)
             else:
                 deferred.append((key, g))
         for item in deferred:
             heapq.heappush(self._blocked_heap, item)
 
     def next_event(self) -> ScheduleEvent | None:
+        heap, ledger, groups, tokens = self._heap, self._ledger, self._groups, self._token
         while not self._out:
-            if not self._heap:
+            if not heap:
                 return None
-            t, _, g, kind, token = heapq.heappop(self._heap)
-            members = self._groups[g]
-            if token != self._token[g] or not members:
+            t, _, g, kind, token = heapq.heappop(heap)
+            members = groups[g]
+            if token != tokens[g] or not members:
                 continue
             wait, compute, move = self._means
             if kind == LOOK:
-                if not all(self._ledger.may_look(r) for r in members):
+                if not (ledger.may_look(members[0]) if len(members) == 1
+                        else all(ledger.may_look(r) for r in members)):
                     self._block(g)
                     continue
-                oldest = self._ledger.oldest()
-                self._ledger.record(members, t)
-                self._out = [ScheduleEvent(t, LOOK, r) for r in members]
+                oldest = ledger.oldest()
+                ledger.record(members, t)
+                self._out = [_event((t, LOOK, r, _NAN, 1.0)) for r in members]
                 factor = 20.0 if self._adv.kind == "long-compute" else 1.0
                 self._push(t + self._draw(compute * factor, g), g, MOVE)
                 if self._adv.kind == "burst" and members[0] == self._burst[0]:
@@ -155,15 +165,16 @@ class AsyncScheduler:
                     if done + 1 >= self._k:
                         self._next_burster()
                         self._reschedule_waits(t)
-                if self._ledger.oldest() != oldest:
+                if ledger.oldest() != oldest:
                     self._unblock(t)
             else:
                 t_end = t + self._draw(move, g)
                 self._ready_at[g] = t_end
                 fraction = self._fraction()
-                self._out = [ScheduleEvent(t, MOVE, r, t_end, fraction) for r in members]
+                self._out = [_event((t, MOVE, r, t_end, fraction)) for r in members]
                 self._push(t_end + self._draw(wait, g), g, LOOK)
-        return self._out.pop(0)
+        out = self._out
+        return out.pop() if len(out) == 1 else out.pop(0)
 
     def _reschedule_waits(self, t: float) -> None:
         """Burst handover: pull the new burster's pending Look forward."""
@@ -171,7 +182,7 @@ class AsyncScheduler:
         g = self._group_of[robot]
         pending = [e for e in self._heap if e[2] == g and e[4] == self._token[g]]
         if pending and pending[0][3] == LOOK and g not in self._blocked:
-            soonest = max(float(np.nextafter(t, np.inf)), self._ready_at[g])
+            soonest = max(math.nextafter(t, math.inf), self._ready_at[g])
             self._push(max(soonest, min(pending[0][0], t + 0.01)), g, LOOK)
 
     def _fraction(self) -> float:

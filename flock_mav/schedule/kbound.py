@@ -7,10 +7,9 @@ the first interval is (start, L_i^1]. Crashed (retired) robots stop constraining
 
 from __future__ import annotations
 
+from bisect import bisect_right
 from collections import OrderedDict, deque
 from collections.abc import Iterable
-
-import numpy as np
 
 from flock_mav.errors import ParameterError
 
@@ -72,60 +71,96 @@ class LookLedger:
 class RealizedK:
     """The realized k of a stream of Looks, kept up to date Look by Look (the simulator polls it).
 
-    Looks at the same instant are one group. `total[j]` counts j's Looks so far and `mark[i]` is
-    `total` as it was when i last Looked, so when i Looks again `total - mark[i]` are the Looks of
-    every other robot in i's interval just closed: one vector difference per Look.
+    Looks at the same instant are one group; groups are numbered 1, 2, ... and `hist[j]` lists the
+    groups of j's Looks. Robot j Looks at least c times in i's interval just closed, (L_i^prev, now],
+    exactly when j's c-th latest group is after L_i^prev. So for c = realized k + 1 the engine keeps
+    the largest such group over all robots, and the runner-up from another robot (values only grow):
+    a Look that cannot raise the realized k costs O(1); one that does recounts, at most k times a run.
     """
 
     def __init__(self, n: int, first_intervals: bool = True) -> None:
         self._first = first_intervals
         """False: leave out each robot's first interval (start, L_i^1], where robots that start at
         different times (free-running agents) count their start spread, not their rates."""
-        self._total = np.zeros(n, dtype=np.int64)
-        self._mark = np.zeros((n, n), dtype=np.int64)  # mark[i]: total at i's last Look
+        self._hist: list[list[int]] = [[] for _ in range(n)]
+        self._groups = 0
         self._worst = 0
+        self._top = (0, -1, 0)  # (largest c-th latest group, its robot, largest of the other robots)
         self._group: list[int] = []
         self._t: float | None = None
 
     def look(self, t: float, robot: int) -> None:
         """Robot `robot` Looked at instant t (nondecreasing)."""
         if self._t is not None and t != self._t:
-            self._worst = max(self._worst, self._close(self._group, commit=True))
+            self._close(self._group)
             self._group = []
         self._group.append(int(robot))
         self._t = t
 
-    def _close(self, group: list[int], commit: bool) -> int:
-        total, mark = self._total, self._mark
-        if len(group) == 1:
-            i = group[0]
-            total[i] += 1
-            seen = total - mark[i]
-            seen[i] = 0  # a robot's own Looks do not bound itself
-            worst = int(seen.max()) if self._first or total[i] > 1 else 0
-            if commit:
-                mark[i] = total
-            else:
-                total[i] -= 1
-            return worst
-        idx = np.unique(np.asarray(group, dtype=np.int64))
-        total[idx] += 1
-        seen = total[None, :] - mark[idx]
-        seen[np.arange(len(idx)), idx] = 0
-        if not self._first:
-            seen[total[idx] == 1] = 0
-        worst = int(seen.max())
-        if commit:
-            mark[idx] = total
-        else:
-            total[idx] -= 1
-        return worst
+    def _level(self, j: int) -> int:
+        """j's (worst + 1)-th latest group, 0 if it has fewer Looks."""
+        h = self._hist[j]
+        c = self._worst + 1
+        return h[-c] if len(h) >= c else 0
+
+    def _offer(self, v: int, j: int) -> None:
+        b1, r1, b2 = self._top
+        if j == r1:
+            self._top = (v, r1, b2)
+        elif v > b1:
+            self._top = (v, j, b1)
+        elif v > b2:
+            self._top = (b1, r1, v)
+
+    def _recount(self, i: int, prev: int, pending: list[int]) -> int:
+        """Most Looks of one other robot in (group prev, now], counting the `pending` group's Looks."""
+        best = 0
+        for j, h in enumerate(self._hist):
+            if j != i:
+                best = max(best, len(h) - bisect_right(h, prev) + (j in pending))
+        return best
+
+    def _close(self, group: list[int]) -> None:
+        self._groups += 1
+        g = self._groups
+        members = list(dict.fromkeys(group))
+        for j in members:
+            self._hist[j].append(g)
+            self._offer(self._level(j), j)
+        for i in members:
+            h = self._hist[i]
+            if not self._first and len(h) == 1:
+                continue
+            prev = h[-2] if len(h) >= 2 else 0
+            b1, r1, b2 = self._top
+            if (b1 if r1 != i else b2) > prev:
+                self._worst = max(self._worst, self._recount(i, prev, []))
+                self._top = (0, -1, 0)
+                for j in range(len(self._hist)):
+                    self._offer(self._level(j), j)
 
     def value(self) -> int:
         """The realized k so far (the open group counted as closed)."""
         if not self._group:
             return self._worst
-        return max(self._worst, self._close(self._group, commit=False))
+        worst = self._worst
+        members = list(dict.fromkeys(self._group))
+        b1, r1, b2 = self._top
+        c = worst + 1
+        for i in members:
+            h = self._hist[i]
+            if not self._first and not h:
+                continue
+            prev = h[-1] if h else 0
+            # the largest c-th latest group of another robot, the open group's Looks included
+            m = b1 if r1 != i else b2
+            for j in members:
+                if j != i:
+                    hj = self._hist[j]
+                    m = max(m, self._groups + 1 if c == 1 else (hj[-(c - 1)] if len(hj) >= c - 1 else 0))
+            if m > prev:
+                worst = max(worst, self._recount(i, prev, members))
+        return worst
 
 
 def realized_k(looks: Iterable[tuple[float, int]], n: int, first_intervals: bool = True) -> int:
