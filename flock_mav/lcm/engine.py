@@ -52,18 +52,23 @@ class RunResult:
 class _World:
     """True global state of the robots. A robot Moving since t0 for `dur` from `base` at velocity
     `vel` is at base + vel * clip(t - t0, 0, dur); a resting robot has vel = 0. The arrays are
-    updated row by row at each Move start and end, so a Look interpolates every robot at once."""
+    updated row by row at each Move start and end, so a Look interpolates every robot at once;
+    what is read one robot at a time (resting position, destination, moving) is kept in lists."""
 
     def __init__(self, start: np.ndarray) -> None:
         n = len(start)
         self.pos = start.astype(np.float64).copy()  # resting positions (start of the current Move)
-        self.mv_to = self.pos.copy()
+        self.rest: list[tuple[float, float]] = [(x, y) for x, y in self.pos.tolist()]  # the same, as floats
+        self.mv_to = list(self.rest)
         self.vel = np.zeros((n, 2))
-        self.speed = np.zeros(n)
         self.t0 = np.zeros(n)
         self.dur = np.zeros(n)
-        self.moving = np.zeros(n, dtype=bool)
+        self.is_moving = [False] * n
         self.n_moving = 0
+        self.track = False
+        """True: also keep `moving` and `speed` as arrays (the separation check reads them)."""
+        self.moving = np.zeros(n, dtype=bool)
+        self.speed = np.zeros(n)
         self._buf = np.empty(n)
         self._at_t = math.nan
         self._at: np.ndarray = self.pos
@@ -92,30 +97,35 @@ class _World:
         self.t0[r] = t0
         self.dur[r] = t1 - t0
         if t1 > t0:
-            px, py = self.pos[r].tolist()
+            px, py = self.rest[r]
             vx, vy = (end[0] - px) / (t1 - t0), (end[1] - py) / (t1 - t0)
             self.vel[r] = (vx, vy)
-            self.speed[r] = math.hypot(vx, vy)
         else:
+            vx = vy = 0.0
             self.vel[r] = 0.0
-            self.speed[r] = 0.0
-        if not self.moving[r]:
-            self.n_moving += 1
-        self.moving[r] = True
-        if t1 <= t0:
             self.pos[r] = end
+            self.rest[r] = end
+        if not self.is_moving[r]:
+            self.n_moving += 1
+            self.is_moving[r] = True
+        if self.track:
+            self.moving[r] = True
+            self.speed[r] = math.hypot(vx, vy)
         self._at_t = math.nan
         self.version += 1
 
-    def stop(self, r: int, where: np.ndarray | tuple[float, float]) -> None:
-        """Robot r rests at `where` from now on (Move ended, or crashed mid-move)."""
+    def stop(self, r: int, where: tuple[float, float]) -> None:
+        """Robot r rests at `where` from now on (Move ended, or crashed mid-move). Its t0 and dur
+        stay: with vel = 0 they no longer move it."""
         self.pos[r] = where
+        self.rest[r] = where
         self.vel[r] = 0.0
-        self.speed[r] = 0.0
-        self.dur[r] = 0.0
-        if self.moving[r]:
+        if self.is_moving[r]:
             self.n_moving -= 1
-        self.moving[r] = False
+            self.is_moving[r] = False
+        if self.track:
+            self.moving[r] = False
+            self.speed[r] = 0.0
         self._at_t = math.nan
         self.version += 1
 
@@ -152,8 +162,9 @@ class _Separation:
         self.collisions: list[dict[str, Any]] = []
         self._t = 0.0
         n = len(world.pos)
-        self._active = enabled and n > 1
-        if self._active:
+        self.active = enabled and n > 1
+        if self.active:
+            world.track = True
             self._static_check(world.pos, 0.0)
             self._safe = np.full((n, n), np.inf)  # threat time of each pair, symmetric, inf diagonal
             self._rowmin = np.full(n, np.inf)  # at most each row's minimum
@@ -179,7 +190,7 @@ class _Separation:
 
     def started(self, r: int, t: float) -> None:
         """Robot r started a Move at t (the world already holds it): its pairs' threat times."""
-        if not self._active:
+        if not self.active:
             return
         w = self.world
         p = w.at(t)
@@ -196,7 +207,7 @@ class _Separation:
 
     def advance(self, t: float) -> None:
         """Check the interval since the last call, during which motions did not change."""
-        if not self._active or t <= self._t:
+        if not self.active or t <= self._t:
             self._t = max(self._t, t)
             return
         if self._next <= t and self.world.n_moving:
@@ -325,6 +336,7 @@ class _Run:
             adv = Adversary.parse(cfg.adversary, n)
             self.scheduler = make_scheduler(cfg.model, n, cfg.k, rng_sched, adv, cfg.stop_probability)
         self.sep = _Separation(self.world, cfg.separation, float(cfg.extra.get("collision_m", EPS_M)))
+        self.sep_on = self.sep.active
         self.sink = TraceSink(cfg.trace, cfg.keep_events)
         self.tracing = self.sink.active
         self.phase = [WAIT] * n
@@ -352,6 +364,8 @@ class _Run:
         self.path = np.asarray(cfg.path, dtype=np.float64).reshape(-1, 2)
         self.obstacles = cfg.obstacles
         self.sensing_range_m = cfg.sensing_range_m
+        self.plain_snapshots = cfg.sensing_range_m is None and not cfg.obstacles and not len(self.path)
+        """Every robot seen, no obstacle, no path: the Look builds its snapshot itself."""
         self.delta_m = cfg.delta_m
         self._sorted_version: tuple[int, float | None] = (-1, None)
         self._order = np.lexsort((start[:, 1], start[:, 0]))
@@ -361,7 +375,8 @@ class _Run:
         """Apply every Move end, timed crash and corruption start due at or before t, in time order."""
         ends = self.move_ends
         if (not ends or ends[0][0] > t) and not self.crash_at_t and not self.corrupt_starts:
-            self.sep.advance(t)
+            if self.sep_on:
+                self.sep.advance(t)
             self.t = max(self.t, t)
             return
         while True:
@@ -397,13 +412,14 @@ class _Run:
         if self.crashed[r]:
             return
         w = self.world
-        moving = bool(w.moving[r])
+        moving = w.is_moving[r]
         if moving:
-            w.stop(r, w.at(t)[r].copy())
+            x, y = w.at(t)[r].tolist()
+            w.stop(r, (x, y))
         self.crashed[r] = True
         self.phase[r] = WAIT
         self.scheduler.retire(r)
-        entry = {"t": t, "robot": r, "position": w.pos[r].tolist(), "moving": moving,
+        entry = {"t": t, "robot": r, "position": list(w.rest[r]), "moving": moving,
                  "activations": self.activations[r]}
         self.crash_log.append(entry)
         if self.tracing:
@@ -422,29 +438,32 @@ class _Run:
         w.stop(r, w.mv_to[r])
         self.phase[r] = WAIT
         if self.tracing:
-            self.sink.emit({"t": t, "event": "move_end", "robot": r, "position": w.pos[r].tolist()})
+            self.sink.emit({"t": t, "event": "move_end", "robot": r, "position": list(w.rest[r])})
         for start, gst, robots, case in self.corrupt_windows:
             if start <= t < gst and r in robots:
                 self._corrupt(r, t, case)
 
     # -- the cycle -------------------------------------------------------------------------------
-    def _sorted(self, now: np.ndarray, t: float) -> np.ndarray:
-        """Lexicographic (x, y) order of `now`, updated from the previous one: between two Looks few
-        robots pass one another, and a strictly increasing x makes the order the lexsort's."""
+    def _sorted(self, now: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Lexicographic (x, y) order of `now` and the points in it, updated from the previous order:
+        between two Looks few robots pass one another, and a strictly increasing x makes the order
+        the lexsort's."""
         w = self.world
+        order = self._order
+        points = now[order]
         key = (w.version, t if w.n_moving else None)
         if key == self._sorted_version:
-            return self._order
-        order = self._order
-        xs = now[:, 0][order]
+            return order, points
+        xs = points[:, 0]
         if len(xs) > 1 and not (xs[1:] > xs[:-1]).all():
             perm = np.argsort(xs, kind="stable")
             order, xs = order[perm], xs[perm]
             if not (xs[1:] > xs[:-1]).all():  # equal x: y decides, as in the lexsort
                 order = np.lexsort((now[:, 1], now[:, 0]))
+            points = now[order]
         self._order = order
         self._sorted_version = key
-        return order
+        return order, points
 
     def _look(self, r: int, t: float) -> None:
         if self.phase[r] != WAIT:
@@ -453,8 +472,13 @@ class _Run:
         self.activations[r] += 1
         self.kt.look(t, r)
         now = self.world.at(t)
-        snapshot, order = build_snapshot(now, r, self.offsets[r], self._sorted(now, t), self.sensing_range_m,
-                                         self.obstacles, self.path)
+        order, points = self._sorted(now, t)
+        offset = self.offsets[r]
+        if self.plain_snapshots:
+            snapshot = Snapshot(points - offset, now[r] - offset, _NONE, _NONE)
+        else:
+            snapshot, order = build_snapshot(now, r, offset, order, self.sensing_range_m, self.obstacles,
+                                             self.path)
         self.snap[r] = (snapshot, order)
         self.phase[r] = LOOKED
         if self.tracing:
@@ -475,10 +499,10 @@ class _Run:
         # Look): a coordinate the robot keeps (Algorithm 3's y) stays exactly what it was, instead of
         # picking up the rounding of (y - offset) + offset (docs/thesis-notes.md, ties at EPS_M).
         # Per coordinate in Python floats: the same IEEE operations as on the (2,) arrays.
-        sx, sy = w.pos[r].tolist()
+        sx, sy = w.rest[r]
         d = np.asarray(result.destination, dtype=np.float64)
         own = snapshot.own
-        if d.shape != (2,) or np.shape(own) != (2,):
+        if d.shape != (2,) or own.shape != (2,):
             dest = w.pos[r] + (d - own)
             raise ParameterError("destination", f"{self.alg.name} returned a malformed destination", dest)
         (ddx, ddy), (ox, oy) = d.tolist(), own.tolist()
@@ -505,10 +529,13 @@ class _Run:
             counts["early_stops"] += 1
             if s * dist + 1e-12 < min(delta, dist):
                 counts["assumption1_violations"] += 1
-        self.sep.advance(t)
         t1 = max(t_end, t)
-        w.start_move(r, end, t, t1)
-        self.sep.started(r, t)
+        if self.sep_on:
+            self.sep.advance(t)
+            w.start_move(r, end, t, t1)
+            self.sep.started(r, t)
+        else:
+            w.start_move(r, end, t, t1)
         self.phase[r] = MOVING
         seq = self.move_seq[r] = self.move_seq[r] + 1
         heapq.heappush(self.move_ends, (t1, r, seq))
@@ -572,26 +599,31 @@ class _Run:
             # it runs out still happen (a round is atomic), so end-of-run figures see whole rounds.
             rounds = cfg.model in ("fsync", "ssync")
             last_look_t: float | None = None
+            next_event, crashed, crash_at_a = self.scheduler.next_event, self.crashed, self.crash_at_a
+            budget = cfg.activations
             while True:
-                ev = self.scheduler.next_event()
+                ev = next_event()
                 if ev is None:
                     break
-                if ev.kind == LOOK and self.total_looks >= cfg.activations and not (rounds and ev.t == last_look_t):
+                t, kind, robot, t_end, fraction = ev
+                look = kind == LOOK
+                if look and self.total_looks >= budget and not (rounds and t == last_look_t):
                     break
-                self._advance(ev.t)
-                if ev.kind == LOOK:
-                    last_look_t = ev.t
-                    due = self.crash_at_a.pop(self.total_looks + 1, None)
-                    if due:
-                        for r in due:
-                            self._crash(r, ev.t)
-                    if self.crashed[ev.robot]:
+                self._advance(t)
+                if look:
+                    last_look_t = t
+                    if crash_at_a:
+                        due = crash_at_a.pop(self.total_looks + 1, None)
+                        if due:
+                            for r in due:
+                                self._crash(r, t)
+                    if crashed[robot]:
                         continue
-                    self._look(ev.robot, ev.t)
+                    self._look(robot, t)
                 else:
-                    if self.crashed[ev.robot]:
+                    if crashed[robot]:
                         continue
-                    self._compute_and_move(ev.robot, ev.t, ev.t_end, ev.fraction)
+                    self._compute_and_move(robot, t, t_end, fraction)
             self._drain()
             # let Moves in progress finish, so the final configuration is a resting one
             if self.move_ends:
