@@ -133,9 +133,11 @@ class _World:
 def _threat_times(dist: np.ndarray, speed: np.ndarray, t: float, radius: float) -> np.ndarray:
     """Per pair `dist` apart at time t, their speeds summing to at most `speed` until either starts a
     new Move: a time before which the pair surely stays farther apart than `radius` (t if within)."""
-    with np.errstate(divide="ignore", invalid="ignore"):
-        wait = np.fmax((dist - radius) / speed, 0.0)  # 0/0 (resting, within): fmax gives 0
-    return wait + (t - 1e-9 * (1.0 + abs(t)))
+    # speed 0: neither moves until one starts a Move, which recomputes the pair
+    wait = np.divide(dist - radius, speed, out=np.full(len(dist), np.inf), where=speed > 0.0)
+    np.maximum(wait, 0.0, out=wait)
+    wait += t - 1e-9 * (1.0 + abs(t))
+    return wait
 
 
 class _Separation:

@@ -45,6 +45,7 @@ class AsyncScheduler:
         self._exp: list[float] = []
         self._exp_i = 0
         self._adv = adversary or Adversary()
+        self._kind = self._adv.kind
         self._ledger = LookLedger(n, k)
         self._k = k
         self._means = (mean_wait, mean_compute, mean_move)
@@ -93,7 +94,7 @@ class AsyncScheduler:
         self._exp_i = i + 1
         x = self._exp[i] * mean
         # strictly positive so that no robot does two things at one instant
-        return (x if x > 1e-6 else 1e-6) * (self._factor[g] if self._adv.kind != "burst" else self._wait_factor(g))
+        return (x if x > 1e-6 else 1e-6) * (self._factor[g] if self._kind != "burst" else self._wait_factor(g))
 
     def retire(self, robot: int) -> None:
         self._ledger.retire(robot)
@@ -157,9 +158,9 @@ class AsyncScheduler:
                 oldest = ledger.oldest()
                 ledger.record(members, t)
                 self._out = [_event((t, LOOK, r, _NAN, 1.0)) for r in members]
-                factor = 20.0 if self._adv.kind == "long-compute" else 1.0
+                factor = 20.0 if self._kind == "long-compute" else 1.0
                 self._push(t + self._draw(compute * factor, g), g, MOVE)
-                if self._adv.kind == "burst" and members[0] == self._burst[0]:
+                if self._kind == "burst" and members[0] == self._burst[0]:
                     robot, done = self._burst
                     self._burst = (robot, done + 1)
                     if done + 1 >= self._k:

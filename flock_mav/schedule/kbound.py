@@ -91,10 +91,11 @@ class RealizedK:
 
     def look(self, t: float, robot: int) -> None:
         """Robot `robot` Looked at instant t (nondecreasing)."""
-        if self._t is not None and t != self._t:
+        if t != self._t and self._t is not None:
             self._close(self._group)
-            self._group = []
-        self._group.append(int(robot))
+            self._group = [int(robot)]
+        else:
+            self._group.append(int(robot))
         self._t = t
 
     def _level(self, j: int) -> int:

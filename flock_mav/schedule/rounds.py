@@ -56,9 +56,9 @@ class RoundScheduler:
                 self._ledger.record(chosen, t)
                 looks = [ScheduleEvent(t, LOOK, r) for r in chosen]
                 moves = [ScheduleEvent(t, MOVE, r, t + MOVE_SPAN, self._fraction()) for r in chosen]
-                self._pending = looks + moves
+                self._pending = (looks + moves)[::-1]  # popped from the end: next event last
             self._round += 1
-        return self._pending.pop(0)
+        return self._pending.pop()
 
     def _fraction(self) -> float:
         if self._stop_p > 0 and self._rng.random() < self._stop_p:
