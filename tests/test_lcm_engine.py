@@ -229,3 +229,33 @@ def test_bad_configuration_names_the_parameter():
         CorruptionFault(case=5, start_t=0, gst_t=1)
     with pytest.raises(ParameterError, match="start"):
         EngineConfig(n=3, start=np.zeros((2, 2)))
+
+
+def _k_by_definition(looks, n, first_intervals):
+    """Definition 8 counted directly: the most Looks of j in one interval (L_i^m, L_i^(m+1)] of i."""
+    times = [sorted({t for t, r in looks if r == i}) for i in range(n)]
+    worst = 0
+    for i in range(n):
+        prev = float("-inf")
+        for m, cur in enumerate(times[i]):
+            if m or first_intervals:
+                for j in range(n):
+                    if j != i:
+                        worst = max(worst, sum(prev < t <= cur for t in times[j]))
+            prev = cur
+    return worst
+
+
+@given(
+    steps=st.lists(st.tuples(st.booleans(), st.integers(0, 4)), max_size=40),
+    first_intervals=st.booleans(),
+)
+def test_realized_k_polled_look_by_look_is_definition_8(steps, first_intervals):
+    from flock_mav.schedule import RealizedK
+
+    tracker, looks, t = RealizedK(5, first_intervals), [], 0.0
+    for advance, robot in steps:
+        t += 1.0 if advance else 0.0  # same instant: one group of Looks
+        tracker.look(t, robot)
+        looks.append((t, robot))
+        assert tracker.value() == _k_by_definition(looks, 5, first_intervals)

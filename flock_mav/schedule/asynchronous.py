@@ -150,14 +150,17 @@ class AsyncScheduler:
             if token != tokens[g] or not members:
                 continue
             wait, compute, move = self._means
+            single = len(members) == 1  # then the one event is returned at once, never held in _out
             if kind == LOOK:
-                if not (ledger.may_look(members[0]) if len(members) == 1
-                        else all(ledger.may_look(r) for r in members)):
+                if not (ledger.may_look(members[0]) if single else all(ledger.may_look(r) for r in members)):
                     self._block(g)
                     continue
                 oldest = ledger.oldest()
                 ledger.record(members, t)
-                self._out = [_event((t, LOOK, r, _NAN, 1.0)) for r in members]
+                if single:
+                    ev = _event((t, LOOK, members[0], _NAN, 1.0))
+                else:
+                    self._out = [_event((t, LOOK, r, _NAN, 1.0)) for r in members]
                 factor = 20.0 if self._kind == "long-compute" else 1.0
                 self._push(t + self._draw(compute * factor, g), g, MOVE)
                 if self._kind == "burst" and members[0] == self._burst[0]:
@@ -172,10 +175,14 @@ class AsyncScheduler:
                 t_end = t + self._draw(move, g)
                 self._ready_at[g] = t_end
                 fraction = self._fraction()
-                self._out = [_event((t, MOVE, r, t_end, fraction)) for r in members]
+                if single:
+                    ev = _event((t, MOVE, members[0], t_end, fraction))
+                else:
+                    self._out = [_event((t, MOVE, r, t_end, fraction)) for r in members]
                 self._push(t_end + self._draw(wait, g), g, LOOK)
-        out = self._out
-        return out.pop() if len(out) == 1 else out.pop(0)
+            if single:
+                return ev
+        return self._out.pop(0)
 
     def _reschedule_waits(self, t: float) -> None:
         """Burst handover: pull the new burster's pending Look forward."""
