@@ -64,6 +64,8 @@ class _World:
         self.t0 = np.zeros(n)
         self.dur = np.zeros(n)
         self.is_moving = [False] * n
+        self.motion: list[tuple[float, float, float, float]] = [(0.0, 0.0, 0.0, 0.0)] * n
+        """(t0, dur, vx, vy) of each robot, as floats: the rows of t0, dur and vel."""
         self.n_moving = 0
         self.track = False
         """True: also keep `moving` and `speed` as arrays (the separation check reads them)."""
@@ -91,6 +93,13 @@ class _World:
         self._at_t, self._at = t, out
         return out
 
+    def one_at(self, r: int, t: float) -> tuple[float, float]:
+        """Robot r's position at t, as `at` computes it (the same IEEE operations, in floats)."""
+        t0, dur, vx, vy = self.motion[r]
+        px, py = self.rest[r]
+        c = min(max(t - t0, 0.0), dur)
+        return px + vx * c, py + vy * c
+
     def start_move(self, r: int, end: tuple[float, float], t0: float, t1: float) -> None:
         """Robot r leaves its resting position at t0 and arrives at `end` at t1."""
         self.mv_to[r] = end
@@ -100,9 +109,11 @@ class _World:
             px, py = self.rest[r]
             vx, vy = (end[0] - px) / (t1 - t0), (end[1] - py) / (t1 - t0)
             self.vel[r] = (vx, vy)
+            self.motion[r] = (t0, t1 - t0, vx, vy)
         else:
             vx = vy = 0.0
             self.vel[r] = 0.0
+            self.motion[r] = (t0, t1 - t0, 0.0, 0.0)
             self.pos[r] = end
             self.rest[r] = end
         if not self.is_moving[r]:
@@ -120,6 +131,8 @@ class _World:
         self.pos[r] = where
         self.rest[r] = where
         self.vel[r] = 0.0
+        t0, dur, _, _ = self.motion[r]
+        self.motion[r] = (t0, dur, 0.0, 0.0)
         if self.is_moving[r]:
             self.n_moving -= 1
             self.is_moving[r] = False
@@ -153,6 +166,8 @@ class _Separation:
 
     MARGIN = 1e-9
     """Threat distances are widened by this (relative and in m), far above the rounding of d."""
+    FEW = 8
+    """Up to this many pairs due, an interval is checked in floats rather than arrays."""
 
     def __init__(self, world: _World, enabled: bool, collision_m: float) -> None:
         self.world = world
@@ -207,6 +222,43 @@ class _Separation:
         rowmin[r] = first
         self._next = min(self._next, first)
 
+    def _check_few(self, ta: float, t: float, a: list[int], b: list[int], movers: np.ndarray) -> None:
+        """`_check` for a few pairs, per pair in floats: the same IEEE operations as the arrays'."""
+        w = self.world
+        best: tuple[float, float, int, int] | None = None
+        span = t - ta
+        for i, j in zip(a, b, strict=True):
+            pix, piy = w.one_at(i, ta)
+            pjx, pjy = w.one_at(j, ta)
+            _, _, vix, viy = w.motion[i]
+            _, _, vjx, vjy = w.motion[j]
+            rpx, rpy, rvx, rvy = pjx - pix, pjy - piy, vjx - vix, vjy - viy
+            vv = rvx * rvx + rvy * rvy
+            pv = rpx * rvx + rpy * rvy
+            tau = min(max(-pv / vv if vv > 0 else 0.0, 0.0), span)
+            cx, cy = rpx + rvx * tau, rpy + rvy * tau
+            d = math.sqrt(cx * cx + cy * cy)
+            if best is None or d < best[0]:
+                best = (d, tau, i, j)
+        assert best is not None
+        d, tau, i, j = best
+        self._note(d, ta + tau, i, j)
+        radius = self._radius()
+        safe = self._safe
+        for i, j in zip(a, b, strict=True):
+            pix, piy = w.one_at(i, t)
+            pjx, pjy = w.one_at(j, t)
+            rate = math.hypot(w.motion[i][2], w.motion[i][3]) + math.hypot(w.motion[j][2], w.motion[j][3])
+            if rate > 0.0:
+                due = max((math.hypot(pjx - pix, pjy - piy) - radius) / rate, 0.0) + (t - 1e-9 * (1.0 + abs(t)))
+            else:
+                due = math.inf
+            safe[i, j] = due
+            safe[j, i] = due
+        touched = sorted(set(a) | set(b))
+        self._rowmin[touched] = safe[touched].min(axis=1)
+        self._next = float(self._rowmin[movers].min())
+
     def advance(self, t: float) -> None:
         """Check the interval since the last call, during which motions did not change."""
         if not self.active or t <= self._t:
@@ -224,6 +276,9 @@ class _Separation:
         if not len(rows):
             self._rowmin[movers] = sub.min(axis=1)
             self._next = float(self._rowmin[movers].min())
+            return
+        if len(rows) <= self.FEW:
+            self._check_few(ta, t, movers[rows].tolist(), b.tolist(), movers)
             return
         a = movers[rows]
         pa = w.at(ta)
