@@ -386,6 +386,7 @@ class _Run:
                                  start[[a, b]].tolist())
         self.world = _World(start)
         self.offsets = rng_frames.uniform(-cfg.frame_offset_m, cfg.frame_offset_m, size=(n, 2))
+        self._offset_rows = list(self.offsets)  # one view per robot, made once
         self.scheduler: Scheduler
         if cfg.schedule is not None:
             self.scheduler = ReplayScheduler(cfg.schedule, cfg.model)
@@ -530,7 +531,7 @@ class _Run:
         self.kt.look(t, r)
         now = self.world.at(t)
         order, points = self._sorted(now, t)
-        offset = self.offsets[r]
+        offset = self._offset_rows[r]
         if self.plain_snapshots:
             snapshot = Snapshot(points - offset, now[r] - offset, _NONE, _NONE)
         else:
