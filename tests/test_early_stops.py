@@ -25,7 +25,7 @@ def test_a_bad_probability_is_refused_naming_the_option(capsys):
 
 
 def test_the_theorem_runs_stop_early_in_every_model():
-    from tests.test_ft_theorems import STOP_PROBABILITY
+    from test_ft_theorems import STOP_PROBABILITY
 
     assert STOP_PROBABILITY > 0
     res = run(EngineConfig(algorithm="ft", n=4, model="fsync", k=1, seed=0, activations=200,
