@@ -32,6 +32,7 @@ from flock_mav.protocol.modes import mode_name
 from flock_mav.protocol.ports import LOCALHOST, companion_port, control_port, ground_port, swarm_port
 from flock_mav.protocol.tlog import TlogWriter
 from flock_mav.signals import StopSignals
+from sim_vehicle import inbound
 from sim_vehicle.config import SimConfig
 from sim_vehicle.control_interface import ControlServer, Deferred
 from sim_vehicle.core import REPLY, SimCore
@@ -371,7 +372,7 @@ class Simulation:
             ep.peers = sec.peer_list()  # type: ignore[union-attr]
 
     def _datagram(self, i: int, link: int, data: bytes) -> None:
-        msgs, bad = codec.decode_datagram(self._parser, data)
+        msgs, bad = inbound.decode_datagram(self._parser, data)
         self.core.bad_frames += bad
         for m in msgs:
             try:
