@@ -640,11 +640,11 @@ class Autopilot:
     # setpoints
     def _guided_refusal(self, i: int) -> str:
         f = self.fleet
-        if f.mode[i] != GUIDED:
+        if f.mode.item(i) != GUIDED:
             return f"Setpoint ignored: not in GUIDED ({mode_name(int(f.mode[i]))})"
-        if not f.armed[i]:
+        if not f.armed.item(i):
             return "Setpoint ignored: not armed"
-        if f.phase[i] not in (P_FLYING, P_TAKEOFF):
+        if f.phase.item(i) not in (P_FLYING, P_TAKEOFF):
             return "Setpoint ignored: not flying (take off first)"
         return ""
 
@@ -662,8 +662,9 @@ class Autopilot:
         if self._setpoint_refused(i, m, out):
             return
         f = self.fleet
-        here = f.local_ne(i)
-        t = setpoints.from_local_ned(m, (float(here[0]), float(here[1]), -float(f.alt_m[i])), float(f.yaw_rad[i]))
+        pos, home = f.pos_ne, f.home_ne  # Python floats by .item: no numpy scalars on this path
+        here = (pos.item(i, 0) - home.item(i, 0), pos.item(i, 1) - home.item(i, 1), -f.alt_m.item(i))
+        t = setpoints.from_local_ned(m, here, f.yaw_rad.item(i))
         self._setpoint(i, t, out)
 
     def _on_position_target_global(self, i: int, m: Any, link: int, out: Handled) -> None:
@@ -693,14 +694,15 @@ class Autopilot:
         if self.fleet.phase[i] == P_TAKEOFF:
             self.fire(i, Event.HOLD)  # a target ends the takeoff, as in ArduCopter's GUIDED
         self._apply_target(i, t.pos, t.vel, t.acc, t.yaw_rad, t.type_mask)
-        out.setpoint = SetpointAnswer(tuple(float(c) for c in t.pos) if t.pos is not None else None)
+        p = t.pos
+        out.setpoint = SetpointAnswer((float(p[0]), float(p[1]), float(p[2])) if p is not None else None)
 
     def _inside_fence(self, i: int, local: tuple[float, float, float]) -> bool:
         if not self.fleet.fence_enabled[i]:  # FENCE_ENABLE, as refresh_limits copied it
             return True
         f = self.fleet
-        north = float(f.home_pos_ne[i, 0] - f.home_ne[i, 0])
-        east = float(f.home_pos_ne[i, 1] - f.home_ne[i, 1])
+        north = f.home_pos_ne.item(i, 0) - f.home_ne.item(i, 0)
+        east = f.home_pos_ne.item(i, 1) - f.home_ne.item(i, 1)
         return math.hypot(local[0] - north, local[1] - east) <= self.params.get(
             i, "FENCE_RADIUS") and -local[2] <= self.params.get(i, "FENCE_ALT_MAX")
 
@@ -714,8 +716,8 @@ class Autopilot:
         f.v_mode[i] = V_ALTITUDE
         if pos is not None:
             f.h_mode[i] = H_POSITION
-            f.target_ne[i, 0] = f.home_ne[i, 0] + pos[0]  # element by element: no temporary arrays
-            f.target_ne[i, 1] = f.home_ne[i, 1] + pos[1]
+            f.target_ne[i, 0] = f.home_ne.item(i, 0) + pos[0]  # element by element: no temporary arrays
+            f.target_ne[i, 1] = f.home_ne.item(i, 1) + pos[1]
             f.target_alt_m[i] = max(-pos[2], 0.0)
             if vel is not None:
                 f.target_vel_ne[i] = (vel[0], vel[1])

@@ -66,21 +66,31 @@ def groups(mask: int) -> tuple[bool, bool, bool] | None:
     A group is ignored if any of its bits is set; position, position + velocity, velocity and
     acceleration are the valid combinations; the force bit is not supported.
     """
-    use = (not mask & POS_BITS, not mask & VEL_BITS, not mask & ACC_BITS)
     if mask & FORCE_BIT:
         return None
-    valid = {(True, False, False), (True, True, False), (False, True, False), (False, False, True)}
-    return use if use in valid else None
+    use = (not mask & POS_BITS, not mask & VEL_BITS, not mask & ACC_BITS)
+    return use if use in _VALID_GROUPS else None
+
+
+_VALID_GROUPS = frozenset({(True, False, False), (True, True, False), (False, True, False), (False, False, True)})
+_isfinite = math.isfinite
 
 
 def _finite(*vectors: Any) -> bool:
-    return all(v is None or all(math.isfinite(c) for c in v) for v in vectors)
+    for v in vectors:  # a loop, not all() over generators: every setpoint passes here
+        if v is not None:
+            for c in v:
+                if not _isfinite(c):
+                    return False
+    return True
 
 
 def _sane(t: Target) -> Target | Refusal:
     for v, limit in ((t.pos, SANE_POSITION_M), (t.vel, SANE_SPEED_M_S), (t.acc, SANE_SPEED_M_S)):
-        if v is not None and max(abs(c) for c in v) > limit:
-            return Refusal("Setpoint ignored: absurd value", stop=False)
+        if v is not None:
+            for c in v:  # finite by now (_finite first), so "any beyond" is "the largest beyond"
+                if abs(c) > limit:
+                    return Refusal("Setpoint ignored: absurd value", stop=False)
     return t
 
 
