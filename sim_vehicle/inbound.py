@@ -18,6 +18,7 @@ from fastcrc import crc16
 
 from flock_mav.protocol import codec
 from flock_mav.protocol.dialect import mavlink
+from flock_mav.protocol.peek import msg_id
 
 _mcrf4xx = crc16.mcrf4xx
 _HEAD = codec.HEADER_LEN_V2
@@ -91,9 +92,7 @@ def decode_datagram(parser: Any, data: bytes) -> tuple[list[Any], int]:
         start, total = next_candidate(data, i)
         if start < 0:
             return out, bad
-        fast = None
-        if data[start] == codec.STX_V2:
-            fast = FAST.get(data[start + 7] | data[start + 8] << 8 | data[start + 9] << 16)
+        fast = FAST.get(msg_id(data, start)) if data[start] == codec.STX_V2 else None  # MAVLink 1: pymavlink's
         if fast is not None:
             end = start + total - (_SIG if data[start + 2] else 0)  # one past the CRC
             if _mcrf4xx(data[start + 1 : end - _TAIL] + fast.crc_extra) != data[end - 2] | data[end - 1] << 8:
