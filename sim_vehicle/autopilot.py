@@ -396,13 +396,13 @@ class Autopilot:
         self.now_us = now_us
         handler = _HANDLERS.get(msg.get_type())
         out = Handled()
-        if handler is not None and not self.fleet.crashed[i]:
+        if handler is not None and not self.fleet.crashed.item(i):
             handler(self, i, msg, link, out)
             self.refresh_limits()
         return out
 
     def _for_me(self, i: int, target_system: int, target_component: int | None = None) -> bool:
-        if target_system not in (0, int(self.sysids[i])):
+        if target_system not in (0, self.sysids.item(i)):
             return False
         return target_component is None or target_component in (0, AUTOPILOT_COMPID)
 
@@ -691,7 +691,7 @@ class Autopilot:
         if t.pos is not None and not self._inside_fence(i, t.pos):
             out.replies.extend(self.text(i, R.MAV_SEVERITY_WARNING, "Setpoint ignored: outside fence", key="fence"))
             return
-        if self.fleet.phase[i] == P_TAKEOFF:
+        if self.fleet.phase.item(i) == P_TAKEOFF:
             self.fire(i, Event.HOLD)  # a target ends the takeoff, as in ArduCopter's GUIDED
         self._apply_target(i, t.pos, t.vel, t.acc, t.yaw_rad, t.type_mask)
         p = t.pos
