@@ -4,7 +4,7 @@ A scripted swarm sends thousands of GUIDED setpoints a second; pymavlink's decod
 message object with a dozen bookkeeping attributes) costs most of their handling. The ids in FAST are
 decoded here: the same checks in the same order (length from next_candidate, the CRC with the CRC
 extra; a signature, if any, is the link's security's, as before), the payload padded to its full
-length (MAVLink 2 cuts trailing zeros) and unpacked with the dialect's own struct into a `Light`
+length (MAVLink 2 cuts trailing zeros) and unpacked with the dialect's own struct into a light
 message: a tuple subclass with the same field names and the getters the simulator reads. Every other
 frame (other ids, MAVLink 1) goes to pymavlink, frame by frame, as before.
 """
@@ -75,9 +75,6 @@ class _Fast:
 
 FAST: dict[int, _Fast] = {codec.spec(n).msg_id: _Fast(codec.spec(n)) for n in FAST_NAMES}
 """Message id -> how to decode it here."""
-
-LIGHT = {codec.spec(n).msg_id: FAST[codec.spec(n).msg_id].cls for n in FAST_NAMES}
-"""Message id -> its light message class (tests build messages with it)."""
 
 
 def decode_datagram(parser: Any, data: bytes) -> tuple[list[Any], int]:
