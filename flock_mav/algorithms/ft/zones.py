@@ -276,90 +276,97 @@ def _straight_ok(
     return True
 
 
+_HORIZ = np.array([[1.0, 0.0], [-1.0, 0.0]])
+_HORIZ_REV = _HORIZ[::-1].copy()
+
+
 def _directions(base: float) -> np.ndarray:
     """Unit directions to try, nearest the preferred one first, then both horizontals (a half
     circle's diameter and the segment cases need them exactly)."""
     ang = base + _OFFSETS
-    d = np.stack([np.cos(ang), np.sin(ang)], axis=1)
-    horiz = np.array([[1.0, 0.0], [-1.0, 0.0]])
-    if math.cos(base) < 0:
-        horiz = horiz[::-1]
-    return np.concatenate([d, horiz])
+    d = np.empty((len(_OFFSETS) + 2, 2))
+    d[:-2, 0] = np.cos(ang)  # contiguous in and out: the same cos/sin kernels as a plain call
+    d[:-2, 1] = np.sin(ang)
+    d[-2:] = _HORIZ_REV if math.cos(base) < 0 else _HORIZ
+    return d
 
 
 def _zone_limits(dirs: np.ndarray, zone: Zone) -> np.ndarray:
     """Per direction, how far the zone lets the robot go (normals @ d <= bounds, |d| <= reach)."""
-    lim = np.full(len(dirs), zone.reach_m)
     if len(zone.bounds) == 0:
-        return lim
+        return np.full(len(dirs), zone.reach_m)
     dots = dirs @ zone.normals.T  # (D, c)
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        t = np.where(dots > 1e-12, zone.bounds[None, :] / dots, np.inf)
-    return np.minimum(lim, t.min(axis=1))
+    t = np.full(dots.shape, np.inf)
+    np.divide(zone.bounds[None, :], dots, out=t, where=dots > 1e-12)
+    return np.minimum(zone.reach_m, t.min(axis=1))
 
 
 def _obstacle_limits(own: np.ndarray, dirs: np.ndarray, pts: np.ndarray, clearance: float) -> np.ndarray:
     """Per direction, how far one can go before coming within `clearance` of a point."""
-    lim = np.full(len(dirs), np.inf)
     if len(pts) == 0:
-        return lim
+        return np.full(len(dirs), np.inf)
     w = pts - own  # (q, 2)
     proj = dirs @ w.T  # (D, q)
     dist2 = (w**2).sum(axis=1)[None, :]
+    c2 = clearance**2
     perp2 = dist2 - proj**2
-    inside = dist2 < clearance**2
+    inside = dist2 < c2
+    ahead = proj > 0
     # Already within clearance: only moves that do not approach the point are allowed.
-    t = np.where(inside, np.where(proj > 0, 0.0, np.inf), np.inf)
-    hit = (~inside) & (proj > 0) & (perp2 < clearance**2)
-    t_enter = proj - np.sqrt(np.maximum(clearance**2 - perp2, 0.0))
-    t = np.where(hit, np.maximum(t_enter, 0.0), t)
-    return np.minimum(lim, t.min(axis=1))
+    hit = ahead & (perp2 < c2) & ~inside
+    t_enter = proj - np.sqrt(np.maximum(c2 - perp2, 0.0))
+    t = np.where(hit, np.maximum(t_enter, 0.0), np.where(inside & ahead, 0.0, np.inf) if inside.any() else np.inf)
+    return t.min(axis=1)
 
 
 def _history_limits(own: np.ndarray, dirs: np.ndarray, segs: np.ndarray) -> np.ndarray:
     """Per direction, how far one can go (half way to the first crossing) without crossing `segs`."""
-    lim = np.full(len(dirs), np.inf)
     if len(segs) == 0:
-        return lim
+        return np.full(len(dirs), np.inf)
     a = segs[:, 0, :]  # (h, 2)
     e = segs[:, 1, :] - a
     w = a - own
-    seg_len = np.hypot(e[:, 0], e[:, 1])
-    scale = np.maximum(seg_len, EPS_M)
+    e0, e1, w0, w1 = e[:, 0], e[:, 1], w[:, 0], w[:, 1]
+    seg_len = np.hypot(e0, e1)
     ux, uy = dirs[:, 0:1], dirs[:, 1:2]  # (D, 1)
-    denom = ux * e[None, :, 1] - uy * e[None, :, 0]  # cross(u, e): (D, h)
-    cross_we = w[:, 0] * e[:, 1] - w[:, 1] * e[:, 0]  # (h,)
-    cross_wu = w[None, :, 0] * uy - w[None, :, 1] * ux  # cross(w, u): (D, h)
-    parallel = np.abs(denom) <= 1e-12 * scale
-    safe = np.where(parallel, 1.0, denom)
-    t = cross_we[None, :] / safe
-    s = cross_wu / safe
+    denom = ux * e1 - uy * e0  # cross(u, e): (D, h)
+    cross_we = w0 * e1 - w1 * e0  # (h,)
+    cross_wu = w0 * uy - w1 * ux  # cross(w, u): (D, h)
+    parallel = np.abs(denom) <= 1e-12 * np.maximum(seg_len, EPS_M)
     tol_t = MIN_MOVE_M / 10
-    crossing = (~parallel) & (s >= -1e-9) & (s <= 1 + 1e-9) & (t > tol_t)
-    t_cross = np.where(crossing, t / 2, np.inf)
-    # Collinear overlap: moving along a segment of the history.
-    collinear = parallel & (np.abs(cross_wu) <= EPS_M)
-    ta = w[None, :, 0] * ux + w[None, :, 1] * uy
-    tb = (segs[None, :, 1, 0] - own[0]) * ux + (segs[None, :, 1, 1] - own[1]) * uy
-    t_lo, t_hi = np.minimum(ta, tb), np.maximum(ta, tb)
-    overlap = collinear & (t_hi > tol_t)
-    t_col = np.where(overlap, np.maximum(t_lo, 0.0) / 2, np.inf)
-    t_hist = np.minimum(t_cross, t_col)
+    if parallel.any():
+        safe = np.where(parallel, 1.0, denom)
+        t = cross_we / safe
+        s = cross_wu / safe
+        crossing = (~parallel) & (s >= -1e-9) & (s <= 1 + 1e-9) & (t > tol_t)
+        t_cross = np.where(crossing, t / 2, np.inf)
+        # Collinear overlap: moving along a segment of the history.
+        collinear = parallel & (np.abs(cross_wu) <= EPS_M)
+        ta = w0 * ux + w1 * uy
+        tb = (segs[None, :, 1, 0] - own[0]) * ux + (segs[None, :, 1, 1] - own[1]) * uy
+        t_lo, t_hi = np.minimum(ta, tb), np.maximum(ta, tb)
+        overlap = collinear & (t_hi > tol_t)
+        t_col = np.where(overlap, np.maximum(t_lo, 0.0) / 2, np.inf)
+        t_hist = np.minimum(t_cross, t_col).min(axis=1)
+    else:  # the common case: no collinear overlap to look for
+        t = cross_we / denom
+        s = cross_wu / denom
+        crossing = (s >= -1e-9) & (s <= 1 + 1e-9) & (t > tol_t)
+        t_hist = np.where(crossing, t / 2, np.inf).min(axis=1)
     # A segment through the current position (the last move ends here): leaving along it, even
     # almost, walks back over points just visited, which the crossing test cannot see.
     rel = own - a
-    s_own = np.clip((rel * e).sum(axis=1) / np.maximum(seg_len**2, EPS_M**2), 0.0, 1.0)
+    s_own = np.minimum(np.maximum((rel * e).sum(axis=1) / np.maximum(seg_len**2, EPS_M**2), 0.0), 1.0)
     touching = np.hypot(*(rel - s_own[:, None] * e).T) <= _TOUCH_M
     if touching.any():
-        for end in (segs[touching, 0, :], segs[touching, 1, :]):
+        for end in (a[touching], segs[touching, 1, :]):
             away = end - own
             far = np.hypot(away[:, 0], away[:, 1])
             keep = far > EPS_M
             if keep.any():
                 along = away[keep] / far[keep, None]
-                back = (dirs @ along.T > _BACKTRACK_COS).any(axis=1)
-                lim = np.where(back, 0.0, lim)
-    return np.minimum(lim, t_hist.min(axis=1))
+                t_hist[(dirs @ along.T > _BACKTRACK_COS).any(axis=1)] = 0.0
+    return t_hist
 
 
 def _clear_of_history(own: np.ndarray, dirs: np.ndarray, lengths: np.ndarray, segs: np.ndarray) -> np.ndarray:
@@ -375,7 +382,7 @@ def _clear_of_history(own: np.ndarray, dirs: np.ndarray, lengths: np.ndarray, se
     e = segs[:, 1, :] - a
     ee = np.maximum((e**2).sum(axis=1), EPS_M**2)
     rel = ends[:, None, :] - a[None, :, :]  # (D, h, 2)
-    s = np.clip((rel * e[None]).sum(axis=2) / ee[None], 0.0, 1.0)
+    s = np.minimum(np.maximum((rel * e[None]).sum(axis=2) / ee[None], 0.0), 1.0)
     gap = np.hypot(*(rel - s[..., None] * e[None]).transpose(2, 0, 1)).min(axis=1)
     return gap >= lengths * _BACKTRACK_SIN
 
