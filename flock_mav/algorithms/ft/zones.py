@@ -311,11 +311,15 @@ def _obstacle_limits(own: np.ndarray, dirs: np.ndarray, pts: np.ndarray, clearan
     c2 = clearance**2
     perp2 = dist2 - proj**2
     inside = dist2 < c2
+    close = perp2 < c2
+    some_inside = bool(inside.any())
+    if not (some_inside or close.any()):
+        return np.full(len(dirs), np.inf)  # no path comes within clearance of any point
     ahead = proj > 0
     # Already within clearance: only moves that do not approach the point are allowed.
-    hit = ahead & (perp2 < c2) & ~inside
+    hit = ahead & close & ~inside
     t_enter = proj - np.sqrt(np.maximum(c2 - perp2, 0.0))
-    t = np.where(hit, np.maximum(t_enter, 0.0), np.where(inside & ahead, 0.0, np.inf) if inside.any() else np.inf)
+    t = np.where(hit, np.maximum(t_enter, 0.0), np.where(inside & ahead, 0.0, np.inf) if some_inside else np.inf)
     return t.min(axis=1)
 
 
@@ -355,10 +359,8 @@ def _history_limits(own: np.ndarray, dirs: np.ndarray, segs: np.ndarray) -> np.n
         t_hist = np.where(crossing, t / 2, np.inf).min(axis=1)
     # A segment through the current position (the last move ends here): leaving along it, even
     # almost, walks back over points just visited, which the crossing test cannot see.
-    rel = own - a
-    s_own = np.minimum(np.maximum((rel * e).sum(axis=1) / np.maximum(seg_len**2, EPS_M**2), 0.0), 1.0)
-    touching = np.hypot(*(rel - s_own[:, None] * e).T) <= _TOUCH_M
-    if touching.any():
+    touching = _touching(own, segs, seg_len)
+    if touching is not None:
         for end in (a[touching], segs[touching, 1, :]):
             away = end - own
             far = np.hypot(away[:, 0], away[:, 1])
@@ -367,6 +369,32 @@ def _history_limits(own: np.ndarray, dirs: np.ndarray, segs: np.ndarray) -> np.n
                 along = away[keep] / far[keep, None]
                 t_hist[(dirs @ along.T > _BACKTRACK_COS).any(axis=1)] = 0.0
     return t_hist
+
+
+def _le(value: float, limit: float, exact: object) -> bool:
+    """value <= limit, where `value` is math's rounding of a quantity numpy rounds as `exact()`:
+    numpy's own figure decides only when the two could round to different sides of the limit."""
+    if abs(value - limit) > 1e-9 * limit:
+        return value <= limit
+    return bool(exact() <= limit)
+
+
+def _touching(own: np.ndarray, segs: np.ndarray, seg_len: np.ndarray) -> np.ndarray | None:
+    """Mask of the segments passing within _TOUCH_M of `own` (None if none); each segment's end
+    points farther than EPS_M from `own` are the directions a move must not leave along.
+
+    Scalar twin of a numpy pass over the (few) segments, the same operations in the same order.
+    """
+    ox, oy = float(own[0]), float(own[1])
+    floor2 = EPS_M**2
+    mask = []
+    for ((ax, ay), (bx, by)), sl in zip(segs.tolist(), seg_len.tolist(), strict=True):
+        ex, ey = bx - ax, by - ay
+        rx, ry = ox - ax, oy - ay
+        s_own = min(max((rx * ex + ry * ey) / max(sl * sl, floor2), 0.0), 1.0)
+        dx, dy = rx - s_own * ex, ry - s_own * ey
+        mask.append(_le(math.hypot(dx, dy), _TOUCH_M, lambda dx=dx, dy=dy: np.hypot(dx, dy)))
+    return np.array(mask) if any(mask) else None
 
 
 def _clear_of_history(own: np.ndarray, dirs: np.ndarray, lengths: np.ndarray, segs: np.ndarray) -> np.ndarray:
