@@ -78,7 +78,7 @@ def _usable(record: StillnessRecord) -> tuple[np.ndarray, np.ndarray]:
         pts, counts = pts[:m], counts[:m]
     if m and counts.min() < 0:
         counts = np.maximum(counts, 0)
-    if m > 1 and (np.diff(pts[:, 0]) < 0).any():
+    if m > 1 and (pts[1:, 0] < pts[:-1, 0]).any():
         order = np.argsort(pts[:, 0], kind="stable")
         pts, counts = pts[order], counts[order]
     return pts, counts
@@ -100,9 +100,12 @@ def match_points(prev: np.ndarray, cur: np.ndarray, eps: float = EPS_M, euclidea
     width = int((hi - lo).max())
     for off in range(width):
         cand = lo + off
-        valid = (cand < hi) & (out < 0)
-        if not valid.any():
-            continue
+        if off == 0:
+            valid = cand < hi  # nothing matched yet
+        else:
+            valid = (cand < hi) & (out < 0)
+            if not valid.any():
+                continue
         c = np.minimum(cand, len(prev) - 1)
         close = valid & (np.abs(prev[c, 1] - cur[:, 1]) <= eps)
         if euclidean:

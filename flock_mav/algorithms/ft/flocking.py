@@ -65,8 +65,11 @@ class FaultTolerantTranslation:
         stillness, suspected = observe(memory.stillness, points, params.suspect_after, params.stillness_m)
         me = int(np.argmin(np.abs(points - own).max(axis=1)))
         suspected[me] = False  # a robot running this code has not crashed
-        correct_idx = np.flatnonzero(~suspected)
-        rank_idx = correct_idx[rank_order(points[correct_idx])]
+        if suspected.any():
+            correct_idx = np.flatnonzero(~suspected)
+            rank_idx = correct_idx[rank_order(points[correct_idx])]
+        else:
+            rank_idx = rank_order(points)
         ranked = points[rank_idx]
         rank = int(np.flatnonzero(rank_idx == me)[0])
         crashed = points[suspected]

@@ -44,9 +44,16 @@ def rank_offsets(m: int, d_m: float) -> np.ndarray:
     return d_m * _rank_offsets(m)
 
 
+@lru_cache(maxsize=256)
+def _scaled_offsets(m: int, d_m: float) -> np.ndarray:
+    out = rank_offsets(m, d_m)
+    out.setflags(write=False)
+    return out
+
+
 def formation_targets(leader: np.ndarray, m: int, d_m: float) -> np.ndarray:
     """Targets P_1..P_m in rank order for m robots led from `leader` (P_1 = leader's position)."""
-    return np.asarray(leader, dtype=np.float64) + rank_offsets(m, d_m)
+    return np.asarray(leader, dtype=np.float64) + _scaled_offsets(m, d_m)
 
 
 def min_vertex_y_gap(m: int, d_m: float) -> float:
