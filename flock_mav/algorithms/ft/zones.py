@@ -359,15 +359,8 @@ def _history_limits(own: np.ndarray, dirs: np.ndarray, segs: np.ndarray) -> np.n
         t_hist = np.where(crossing, t / 2, np.inf).min(axis=1)
     # A segment through the current position (the last move ends here): leaving along it, even
     # almost, walks back over points just visited, which the crossing test cannot see.
-    touching = _touching(own, segs, seg_len)
-    if touching is not None:
-        for end in (a[touching], segs[touching, 1, :]):
-            away = end - own
-            far = np.hypot(away[:, 0], away[:, 1])
-            keep = far > EPS_M
-            if keep.any():
-                along = away[keep] / far[keep, None]
-                t_hist[(dirs @ along.T > _BACKTRACK_COS).any(axis=1)] = 0.0
+    for along in _backtrack_directions(own, segs, seg_len):
+        t_hist[(dirs @ along.T > _BACKTRACK_COS).any(axis=1)] = 0.0
     return t_hist
 
 
@@ -379,22 +372,33 @@ def _le(value: float, limit: float, exact: object) -> bool:
     return bool(exact() <= limit)
 
 
-def _touching(own: np.ndarray, segs: np.ndarray, seg_len: np.ndarray) -> np.ndarray | None:
-    """Mask of the segments passing within _TOUCH_M of `own` (None if none); each segment's end
-    points farther than EPS_M from `own` are the directions a move must not leave along.
+def _backtrack_directions(own: np.ndarray, segs: np.ndarray, seg_len: np.ndarray) -> list[np.ndarray]:
+    """Unit vectors (q, 2) from `own` to the start points, then to the end points, of the segments
+    passing within _TOUCH_M of it (end points within EPS_M of `own` left out; empty groups dropped).
 
-    Scalar twin of a numpy pass over the (few) segments, the same operations in the same order.
+    Scalar twin of a numpy pass over the (few) segments: the same operations in the same order,
+    numpy's hypot wherever its rounding could matter.
     """
     ox, oy = float(own[0]), float(own[1])
     floor2 = EPS_M**2
-    mask = []
+    starts: list[tuple[float, float]] = []
+    ends: list[tuple[float, float]] = []
     for ((ax, ay), (bx, by)), sl in zip(segs.tolist(), seg_len.tolist(), strict=True):
         ex, ey = bx - ax, by - ay
         rx, ry = ox - ax, oy - ay
         s_own = min(max((rx * ex + ry * ey) / max(sl * sl, floor2), 0.0), 1.0)
         dx, dy = rx - s_own * ex, ry - s_own * ey
-        mask.append(_le(math.hypot(dx, dy), _TOUCH_M, lambda dx=dx, dy=dy: np.hypot(dx, dy)))
-    return np.array(mask) if any(mask) else None
+        if _le(math.hypot(dx, dy), _TOUCH_M, lambda dx=dx, dy=dy: np.hypot(dx, dy)):
+            for group, (qx, qy) in ((starts, (ax, ay)), (ends, (bx, by))):
+                wx, wy = qx - ox, qy - oy
+                if not _le(math.hypot(wx, wy), EPS_M, lambda wx=wx, wy=wy: np.hypot(wx, wy)):
+                    group.append((wx, wy))
+    out = []
+    for group in (starts, ends):
+        if group:
+            away = np.array(group)
+            out.append(away / np.hypot(away[:, 0], away[:, 1])[:, None])
+    return out
 
 
 def _clear_of_history(own: np.ndarray, dirs: np.ndarray, lengths: np.ndarray, segs: np.ndarray) -> np.ndarray:
