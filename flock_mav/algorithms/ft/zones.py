@@ -202,8 +202,10 @@ def _history_vertices(own: np.ndarray, history: np.ndarray) -> np.ndarray:
     """
     if len(history) == 0:
         return _NO_POINTS
-    v = history.reshape(-1, 2)
-    return v[np.abs(v - own).max(axis=1) > _TOUCH_M]
+    ox, oy = float(own[0]), float(own[1])
+    kept = [q for seg in history.tolist() for q in seg
+            if max(abs(q[0] - ox), abs(q[1] - oy)) > _TOUCH_M and q[0] == q[0] and q[1] == q[1]]  # NaN: out
+    return np.array(kept) if kept else _NO_POINTS
 
 
 def _straight_ok(
