@@ -84,7 +84,7 @@ class FaultTolerantTranslation:
 
         targets = formation.formation_targets(ranked[0], m, params.d_m)
         errors = formation.target_errors(ranked, targets)
-        formed = bool(np.all(errors <= eps))
+        formed = bool((errors <= eps).all())
         idle_phase = memory.idle_phase
         values: dict[str, float | int | str | bool] = {
             "rank": rank + 1,

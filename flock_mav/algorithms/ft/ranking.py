@@ -25,10 +25,11 @@ def rank_order(points: np.ndarray, eps: float = EPS_M) -> np.ndarray:
     if m == 0:
         return np.zeros(0, dtype=np.int64)
     by_y = np.argsort(-points[:, 1], kind="stable")
-    ys = points[by_y, 1]
+    sorted_pts = points[by_y]
+    ys = sorted_pts[:, 1]
     line = np.zeros(m, dtype=np.int64)
     line[1:] = np.cumsum(ys[:-1] - ys[1:] > eps)
-    return by_y[np.lexsort((points[by_y, 0], line))]
+    return by_y[np.lexsort((sorted_pts[:, 0], line))]
 
 
 def tie_band_m(scale_m: float) -> float:

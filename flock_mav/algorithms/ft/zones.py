@@ -176,7 +176,8 @@ def choose_destination(
     if len(history):
         room = np.minimum(room, _history_limits(own, dirs, history))
         vertices = _history_vertices(own, history)
-        room = np.minimum(room, _obstacle_limits(own, dirs, vertices, _VERTEX_CLEARANCE_M))
+        if len(vertices):
+            room = np.minimum(room, _obstacle_limits(own, dirs, vertices, _VERTEX_CLEARANCE_M))
     # relaxations, in order: the floor, then a floor of MIN_MOVE_M, then the crash clearance too
     relaxations = ((floor, clearance), (MIN_MOVE_M, clearance), (MIN_MOVE_M, MIN_MOVE_M))
     lengths = clear = None
