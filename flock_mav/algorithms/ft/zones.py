@@ -415,7 +415,8 @@ def _clear_of_history(own: np.ndarray, dirs: np.ndarray, lengths: np.ndarray, se
     ends = own + dirs * np.where(np.isfinite(lengths), lengths, 0.0)[:, None]  # (D, 2)
     a = segs[:, 0, :]
     e = segs[:, 1, :] - a
-    ee = np.maximum((e**2).sum(axis=1), EPS_M**2)
+    floor2 = EPS_M**2
+    ee = np.array([max(ex * ex + ey * ey, floor2) for ex, ey in e.tolist()])  # squares: no signed zeros
     rel = ends[:, None, :] - a[None, :, :]  # (D, h, 2)
     s = np.minimum(np.maximum((rel * e[None]).sum(axis=2) / ee[None], 0.0), 1.0)
     gap = np.hypot(*(rel - s[..., None] * e[None]).transpose(2, 0, 1)).min(axis=1)
