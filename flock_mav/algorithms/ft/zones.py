@@ -176,7 +176,8 @@ def choose_destination(
     if len(history):
         room = np.minimum(room, _history_limits(own, dirs, history))
         vertices = _history_vertices(own, history)
-        room = np.minimum(room, _obstacle_limits(own, dirs, vertices, _VERTEX_CLEARANCE_M))
+        if len(vertices):
+            room = np.minimum(room, _obstacle_limits(own, dirs, vertices, _VERTEX_CLEARANCE_M))
     # relaxations, in order: the floor, then a floor of MIN_MOVE_M, then the crash clearance too
     relaxations = ((floor, clearance), (MIN_MOVE_M, clearance), (MIN_MOVE_M, MIN_MOVE_M))
     lengths = clear = None
@@ -202,8 +203,10 @@ def _history_vertices(own: np.ndarray, history: np.ndarray) -> np.ndarray:
     """
     if len(history) == 0:
         return _NO_POINTS
-    v = history.reshape(-1, 2)
-    return v[np.abs(v - own).max(axis=1) > _TOUCH_M]
+    ox, oy = float(own[0]), float(own[1])
+    kept = [q for seg in history.tolist() for q in seg
+            if max(abs(q[0] - ox), abs(q[1] - oy)) > _TOUCH_M and q[0] == q[0] and q[1] == q[1]]  # NaN: out
+    return np.array(kept) if kept else _NO_POINTS
 
 
 def _straight_ok(
@@ -276,90 +279,129 @@ def _straight_ok(
     return True
 
 
+_HORIZ = np.array([[1.0, 0.0], [-1.0, 0.0]])
+_HORIZ_REV = _HORIZ[::-1].copy()
+
+
 def _directions(base: float) -> np.ndarray:
     """Unit directions to try, nearest the preferred one first, then both horizontals (a half
     circle's diameter and the segment cases need them exactly)."""
     ang = base + _OFFSETS
-    d = np.stack([np.cos(ang), np.sin(ang)], axis=1)
-    horiz = np.array([[1.0, 0.0], [-1.0, 0.0]])
-    if math.cos(base) < 0:
-        horiz = horiz[::-1]
-    return np.concatenate([d, horiz])
+    d = np.empty((len(_OFFSETS) + 2, 2))
+    d[:-2, 0] = np.cos(ang)  # contiguous in and out: the same cos/sin kernels as a plain call
+    d[:-2, 1] = np.sin(ang)
+    d[-2:] = _HORIZ_REV if math.cos(base) < 0 else _HORIZ
+    return d
 
 
 def _zone_limits(dirs: np.ndarray, zone: Zone) -> np.ndarray:
     """Per direction, how far the zone lets the robot go (normals @ d <= bounds, |d| <= reach)."""
-    lim = np.full(len(dirs), zone.reach_m)
     if len(zone.bounds) == 0:
-        return lim
+        return np.full(len(dirs), zone.reach_m)
     dots = dirs @ zone.normals.T  # (D, c)
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        t = np.where(dots > 1e-12, zone.bounds[None, :] / dots, np.inf)
-    return np.minimum(lim, t.min(axis=1))
+    t = np.full(dots.shape, np.inf)
+    np.divide(zone.bounds[None, :], dots, out=t, where=dots > 1e-12)
+    return np.minimum(zone.reach_m, t.min(axis=1))
 
 
 def _obstacle_limits(own: np.ndarray, dirs: np.ndarray, pts: np.ndarray, clearance: float) -> np.ndarray:
     """Per direction, how far one can go before coming within `clearance` of a point."""
-    lim = np.full(len(dirs), np.inf)
     if len(pts) == 0:
-        return lim
+        return np.full(len(dirs), np.inf)
     w = pts - own  # (q, 2)
     proj = dirs @ w.T  # (D, q)
     dist2 = (w**2).sum(axis=1)[None, :]
+    c2 = clearance**2
     perp2 = dist2 - proj**2
-    inside = dist2 < clearance**2
+    inside = dist2 < c2
+    close = perp2 < c2
+    some_inside = bool(inside.any())
+    if not (some_inside or close.any()):
+        return np.full(len(dirs), np.inf)  # no path comes within clearance of any point
+    ahead = proj > 0
     # Already within clearance: only moves that do not approach the point are allowed.
-    t = np.where(inside, np.where(proj > 0, 0.0, np.inf), np.inf)
-    hit = (~inside) & (proj > 0) & (perp2 < clearance**2)
-    t_enter = proj - np.sqrt(np.maximum(clearance**2 - perp2, 0.0))
-    t = np.where(hit, np.maximum(t_enter, 0.0), t)
-    return np.minimum(lim, t.min(axis=1))
+    hit = ahead & close & ~inside
+    t_enter = proj - np.sqrt(np.maximum(c2 - perp2, 0.0))
+    t = np.where(hit, np.maximum(t_enter, 0.0), np.where(inside & ahead, 0.0, np.inf) if some_inside else np.inf)
+    return t.min(axis=1)
 
 
 def _history_limits(own: np.ndarray, dirs: np.ndarray, segs: np.ndarray) -> np.ndarray:
     """Per direction, how far one can go (half way to the first crossing) without crossing `segs`."""
-    lim = np.full(len(dirs), np.inf)
     if len(segs) == 0:
-        return lim
+        return np.full(len(dirs), np.inf)
     a = segs[:, 0, :]  # (h, 2)
     e = segs[:, 1, :] - a
     w = a - own
-    seg_len = np.hypot(e[:, 0], e[:, 1])
-    scale = np.maximum(seg_len, EPS_M)
+    e0, e1, w0, w1 = e[:, 0], e[:, 1], w[:, 0], w[:, 1]
+    seg_len = np.hypot(e0, e1)
     ux, uy = dirs[:, 0:1], dirs[:, 1:2]  # (D, 1)
-    denom = ux * e[None, :, 1] - uy * e[None, :, 0]  # cross(u, e): (D, h)
-    cross_we = w[:, 0] * e[:, 1] - w[:, 1] * e[:, 0]  # (h,)
-    cross_wu = w[None, :, 0] * uy - w[None, :, 1] * ux  # cross(w, u): (D, h)
-    parallel = np.abs(denom) <= 1e-12 * scale
-    safe = np.where(parallel, 1.0, denom)
-    t = cross_we[None, :] / safe
-    s = cross_wu / safe
+    denom = ux * e1 - uy * e0  # cross(u, e): (D, h)
+    cross_we = w0 * e1 - w1 * e0  # (h,)
+    cross_wu = w0 * uy - w1 * ux  # cross(w, u): (D, h)
+    parallel = np.abs(denom) <= 1e-12 * np.maximum(seg_len, EPS_M)
     tol_t = MIN_MOVE_M / 10
-    crossing = (~parallel) & (s >= -1e-9) & (s <= 1 + 1e-9) & (t > tol_t)
-    t_cross = np.where(crossing, t / 2, np.inf)
-    # Collinear overlap: moving along a segment of the history.
-    collinear = parallel & (np.abs(cross_wu) <= EPS_M)
-    ta = w[None, :, 0] * ux + w[None, :, 1] * uy
-    tb = (segs[None, :, 1, 0] - own[0]) * ux + (segs[None, :, 1, 1] - own[1]) * uy
-    t_lo, t_hi = np.minimum(ta, tb), np.maximum(ta, tb)
-    overlap = collinear & (t_hi > tol_t)
-    t_col = np.where(overlap, np.maximum(t_lo, 0.0) / 2, np.inf)
-    t_hist = np.minimum(t_cross, t_col)
+    if parallel.any():
+        safe = np.where(parallel, 1.0, denom)
+        t = cross_we / safe
+        s = cross_wu / safe
+        crossing = (~parallel) & (s >= -1e-9) & (s <= 1 + 1e-9) & (t > tol_t)
+        t_cross = np.where(crossing, t / 2, np.inf)
+        # Collinear overlap: moving along a segment of the history.
+        collinear = parallel & (np.abs(cross_wu) <= EPS_M)
+        ta = w0 * ux + w1 * uy
+        tb = (segs[None, :, 1, 0] - own[0]) * ux + (segs[None, :, 1, 1] - own[1]) * uy
+        t_lo, t_hi = np.minimum(ta, tb), np.maximum(ta, tb)
+        overlap = collinear & (t_hi > tol_t)
+        t_col = np.where(overlap, np.maximum(t_lo, 0.0) / 2, np.inf)
+        t_hist = np.minimum(t_cross, t_col).min(axis=1)
+    else:  # the common case: no collinear overlap to look for
+        t = cross_we / denom
+        s = cross_wu / denom
+        crossing = (s >= -1e-9) & (s <= 1 + 1e-9) & (t > tol_t)
+        t_hist = np.where(crossing, t / 2, np.inf).min(axis=1)
     # A segment through the current position (the last move ends here): leaving along it, even
     # almost, walks back over points just visited, which the crossing test cannot see.
-    rel = own - a
-    s_own = np.clip((rel * e).sum(axis=1) / np.maximum(seg_len**2, EPS_M**2), 0.0, 1.0)
-    touching = np.hypot(*(rel - s_own[:, None] * e).T) <= _TOUCH_M
-    if touching.any():
-        for end in (segs[touching, 0, :], segs[touching, 1, :]):
-            away = end - own
-            far = np.hypot(away[:, 0], away[:, 1])
-            keep = far > EPS_M
-            if keep.any():
-                along = away[keep] / far[keep, None]
-                back = (dirs @ along.T > _BACKTRACK_COS).any(axis=1)
-                lim = np.where(back, 0.0, lim)
-    return np.minimum(lim, t_hist.min(axis=1))
+    for along in _backtrack_directions(own, segs, seg_len):
+        t_hist[(dirs @ along.T > _BACKTRACK_COS).any(axis=1)] = 0.0
+    return t_hist
+
+
+def _le(value: float, limit: float, exact: object) -> bool:
+    """value <= limit, where `value` is math's rounding of a quantity numpy rounds as `exact()`:
+    numpy's own figure decides only when the two could round to different sides of the limit."""
+    if abs(value - limit) > 1e-9 * limit:
+        return value <= limit
+    return bool(exact() <= limit)
+
+
+def _backtrack_directions(own: np.ndarray, segs: np.ndarray, seg_len: np.ndarray) -> list[np.ndarray]:
+    """Unit vectors (q, 2) from `own` to the start points, then to the end points, of the segments
+    passing within _TOUCH_M of it (end points within EPS_M of `own` left out; empty groups dropped).
+
+    Scalar twin of a numpy pass over the (few) segments: the same operations in the same order,
+    numpy's hypot wherever its rounding could matter.
+    """
+    ox, oy = float(own[0]), float(own[1])
+    floor2 = EPS_M**2
+    starts: list[tuple[float, float]] = []
+    ends: list[tuple[float, float]] = []
+    for ((ax, ay), (bx, by)), sl in zip(segs.tolist(), seg_len.tolist(), strict=True):
+        ex, ey = bx - ax, by - ay
+        rx, ry = ox - ax, oy - ay
+        s_own = min(max((rx * ex + ry * ey) / max(sl * sl, floor2), 0.0), 1.0)
+        dx, dy = rx - s_own * ex, ry - s_own * ey
+        if _le(math.hypot(dx, dy), _TOUCH_M, lambda dx=dx, dy=dy: np.hypot(dx, dy)):
+            for group, (qx, qy) in ((starts, (ax, ay)), (ends, (bx, by))):
+                wx, wy = qx - ox, qy - oy
+                if not _le(math.hypot(wx, wy), EPS_M, lambda wx=wx, wy=wy: np.hypot(wx, wy)):
+                    group.append((wx, wy))
+    out = []
+    for group in (starts, ends):
+        if group:
+            away = np.array(group)
+            out.append(away / np.hypot(away[:, 0], away[:, 1])[:, None])
+    return out
 
 
 def _clear_of_history(own: np.ndarray, dirs: np.ndarray, lengths: np.ndarray, segs: np.ndarray) -> np.ndarray:
@@ -373,9 +415,10 @@ def _clear_of_history(own: np.ndarray, dirs: np.ndarray, lengths: np.ndarray, se
     ends = own + dirs * np.where(np.isfinite(lengths), lengths, 0.0)[:, None]  # (D, 2)
     a = segs[:, 0, :]
     e = segs[:, 1, :] - a
-    ee = np.maximum((e**2).sum(axis=1), EPS_M**2)
+    floor2 = EPS_M**2
+    ee = np.array([max(ex * ex + ey * ey, floor2) for ex, ey in e.tolist()])  # squares: no signed zeros
     rel = ends[:, None, :] - a[None, :, :]  # (D, h, 2)
-    s = np.clip((rel * e[None]).sum(axis=2) / ee[None], 0.0, 1.0)
+    s = np.minimum(np.maximum((rel * e[None]).sum(axis=2) / ee[None], 0.0), 1.0)
     gap = np.hypot(*(rel - s[..., None] * e[None]).transpose(2, 0, 1)).min(axis=1)
     return gap >= lengths * _BACKTRACK_SIN
 
