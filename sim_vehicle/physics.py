@@ -14,6 +14,8 @@ from typing import Protocol
 import numpy as np
 import pymunk
 import pymunk.batch
+from pymunk._chipmunk import ffi as _ffi
+from pymunk._chipmunk import lib as _lib
 
 from flock_mav.obstacles import ConvexPolygon, Disc, Obstacle
 from flock_mav.protocol.frames import thesis_to_ned
@@ -96,6 +98,18 @@ class PymunkBackend:
         self._buf_in = pymunk.batch.Buffer()
         self._buf_out = pymunk.batch.Buffer()
         self._fields_out = pymunk.batch.BodyFields.POSITION | pymunk.batch.BodyFields.VELOCITY
+        # what pymunk.batch.set_space_bodies and Space.step do in C, prepared once: their Python wrappers
+        # cost more than chipmunk's step itself for a small fleet (the same C calls, so the same bits)
+        self._set_forces = _ffi.new("pmBatchedData *")
+        self._set_forces.fields = pymunk.batch.BodyFields.FORCE.value
+        self._set_forces.floatArray = self._buf_in._float_arr
+        self._set_forces.intArray = self._buf_in._int_arr
+        self._get_state = _ffi.new("pmBatchedData *")
+        self._get_state.fields = self._fields_out.value
+        self._get_state.floatArray = self._buf_out._float_arr
+        self._get_state.intArray = self._buf_out._int_arr
+        self._set_iter = _ffi.addressof(_lib, "pmSpaceBodySetIteratorFuncBatched")
+        self._get_iter = _ffi.addressof(_lib, "pmSpaceBodyGetIteratorFuncBatched")
         self._native_order()
 
     def _native_order(self) -> None:
@@ -139,7 +153,7 @@ class PymunkBackend:
 
     def state(self) -> tuple[np.ndarray, np.ndarray]:
         self._buf_out.clear()
-        pymunk.batch.get_space_bodies(self._space, self._fields_out, self._buf_out)
+        _lib.cpSpaceEachBody(self._space._space, self._get_iter, self._get_state)
         raw = np.frombuffer(self._buf_out.float_buf(), dtype=np.float64).reshape(-1, 4)[self._slots]
         pos = np.empty((self.n, 2))
         vel = np.empty((self.n, 2))
@@ -151,11 +165,27 @@ class PymunkBackend:
         per_record = self._forces.reshape(-1, 2)
         per_record[self._slots] = np.asarray(forces_ne, dtype=np.float64)[self._slot_vehicle]
         self._new = []
-        for k in range(substeps):
-            self._substep = k
-            # pymunk clears applied forces after every step, so they are set again each substep
-            pymunk.batch.set_space_bodies(self._space, pymunk.batch.BodyFields.FORCE, self._buf_in)
-            self._space.step(dt_s)
+        space = self._space
+        if space._bodies_to_check or space._add_later or space._remove_later or space._post_step_callbacks:
+            for k in range(substeps):  # pymunk's own path: it has checks or deferred work to do
+                self._substep = k
+                pymunk.batch.set_space_bodies(space, pymunk.batch.BodyFields.FORCE, self._buf_in)
+                space.step(dt_s)
+            return self._new
+        cspace, forces, farr = space._space, self._set_forces, self._buf_in._float_arr
+        records = farr.num
+        space._locked = True  # as Space.step: a callback's add or remove is deferred
+        try:
+            for k in range(substeps):
+                self._substep = k
+                # pymunk clears applied forces after every step, so they are set again each substep
+                farr.num = 0  # the set iterator's cursor (pymunk.batch.set_space_bodies does the same)
+                _lib.cpSpaceEachBody(cspace, self._set_iter, forces)
+                farr.num = records
+                _lib.cpSpaceStep(cspace, dt_s)
+        finally:
+            space._locked = False
+        space._removed_shapes.clear()
         return self._new
 
     def freeze(self, index: int) -> None:
