@@ -61,16 +61,22 @@ def lean_limited_accel(angle_max_rad: float) -> float:
 def sqrt_speed(distance_m: np.ndarray, kp: float, accel_m_s2: np.ndarray) -> np.ndarray:
     """Speed toward a target `distance_m` away: linear near it, sqrt(2 a d) far (no overshoot)."""
     linear_limit = accel_m_s2 / (kp * kp)
-    lin = kp * distance_m
-    far = np.sqrt(np.maximum(2.0 * accel_m_s2 * (distance_m - 0.5 * linear_limit), 0.0))
-    return np.where(distance_m <= linear_limit, lin, far)
+    far = 0.5 * linear_limit
+    np.subtract(distance_m, far, out=far)
+    np.multiply(2.0 * accel_m_s2, far, out=far)
+    np.maximum(far, 0.0, out=far)
+    np.sqrt(far, out=far)
+    return np.where(distance_m <= linear_limit, kp * distance_m, far)
 
 
-def clamp_norm(v: np.ndarray, limit: np.ndarray | float) -> np.ndarray:
-    """Rows of v (m, 2) scaled down so that |row| <= limit (m,) or a scalar."""
-    norm = np.sqrt(v[:, 0] * v[:, 0] + v[:, 1] * v[:, 1])
-    scale = np.minimum(1.0, limit / np.maximum(norm, 1e-12))
-    return v * scale[:, None]
+def clamp_norm(v: np.ndarray, limit: np.ndarray | float, out: np.ndarray | None = None) -> np.ndarray:
+    """Rows of v (m, 2) scaled down so that |row| <= limit (m,) or a scalar; into `out` if given (may be v)."""
+    sq = v * v
+    scale = np.sqrt(sq[:, 0] + sq[:, 1])
+    np.maximum(scale, 1e-12, out=scale)
+    np.divide(limit, scale, out=scale)
+    np.minimum(scale, 1.0, out=scale)
+    return np.multiply(v, scale[:, None], out=out)
 
 
 def stopping_point(pos_ne: np.ndarray, vel_ne: np.ndarray, accel_m_s2: np.ndarray) -> np.ndarray:
@@ -113,13 +119,18 @@ class HorizontalController:
         drag_per_mass_s: the airframe's linear drag over its mass (1/s), fed forward so that still
         air costs no integrator; wind is what the integrator is for.
         """
+        # temporaries are worked on in place (out=): the fleet is small, numpy's per-call cost is the frame's
         g = self.gains
         err = target_ne - pos_ne
-        dist = np.sqrt(err[:, 0] * err[:, 0] + err[:, 1] * err[:, 1])
+        sq = err * err
+        dist = np.sqrt(sq[:, 0] + sq[:, 1])
         speed = sqrt_speed(dist, g.pos_p, accel_max_m_s2)
-        v_des = err * (speed / np.maximum(dist, 1e-9))[:, None]
+        np.maximum(dist, 1e-9, out=dist)
+        np.divide(speed, dist, out=speed)
+        v_des = np.multiply(err, speed[:, None], out=err)
         position = mode == H_POSITION
-        if position.all():
+        everyone = position.all()  # the usual case: every vehicle holding or flying to a position
+        if everyone:
             v_des += target_vel_ne
             flying = position
         else:
@@ -128,16 +139,22 @@ class HorizontalController:
             v_des[velocity] = target_vel_ne[velocity]
             v_des[mode == H_BRAKE] = 0.0
             flying = position | velocity | (mode == H_BRAKE)
-        v_des = clamp_norm(v_des, speed_max_m_s)
+        clamp_norm(v_des, speed_max_m_s, out=v_des)
         if self._prev_vel is not None:
-            seen = (vel_ne - self._prev_vel) / dt_s - self._prev_acc
-            self.disturbance += (dt_s / g.disturbance_tau_s) * (seen - self.disturbance)
-            if not flying.all():
+            seen = vel_ne - self._prev_vel
+            seen /= dt_s
+            seen -= self._prev_acc
+            seen -= self.disturbance
+            seen *= dt_s / g.disturbance_tau_s
+            self.disturbance += seen
+            if not everyone and not flying.all():
                 self.disturbance[~flying] = 0.0
-            self.disturbance = clamp_norm(self.disturbance, g.disturbance_max_m_s2)
-        verr = v_des - vel_ne
-        acc = g.vel_p * verr - self.disturbance + drag_per_mass_s * v_des
-        if position.all():
+            clamp_norm(self.disturbance, g.disturbance_max_m_s2, out=self.disturbance)
+        acc = v_des - vel_ne
+        acc *= g.vel_p
+        acc -= self.disturbance
+        acc += drag_per_mass_s * v_des
+        if everyone:
             acc += target_acc_ne
         else:
             acc[position] += target_acc_ne[position]
@@ -146,13 +163,18 @@ class HorizontalController:
             idle = mode == H_IDLE
             if idle.any():
                 acc[idle] = -g.ground_friction_s * vel_ne[idle]
-                return self._remember(vel_ne, clamp_norm(acc, np.where(idle, np.inf, lean_accel_m_s2)), drag_per_mass_s)
-        return self._remember(vel_ne, clamp_norm(acc, lean_accel_m_s2), drag_per_mass_s)
+                return self._remember(vel_ne, clamp_norm(acc, np.where(idle, np.inf, lean_accel_m_s2), out=acc),
+                                      drag_per_mass_s)
+        return self._remember(vel_ne, clamp_norm(acc, lean_accel_m_s2, out=acc), drag_per_mass_s)
 
     def _remember(self, vel_ne: np.ndarray, acc: np.ndarray, drag_per_mass_s: float) -> np.ndarray:
         """Keep what the observer needs next time: this velocity and the acceleration we expect."""
-        self._prev_vel = vel_ne.copy()
-        self._prev_acc = acc - drag_per_mass_s * vel_ne
+        if self._prev_vel is None:
+            self._prev_vel = vel_ne.copy()
+        else:
+            np.copyto(self._prev_vel, vel_ne)
+        np.multiply(drag_per_mass_s, vel_ne, out=self._prev_acc)
+        np.subtract(acc, self._prev_acc, out=self._prev_acc)
         return acc
 
 
