@@ -14,6 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 
 GRAVITY_M_S2 = 9.80665
+_clip = getattr(getattr(np, "_core", None), "umath", np).clip
+"""np.clip's ufunc itself (what np.clip ends in for float arrays, without its Python layers)."""
 
 # horizontal mode of each vehicle's controller
 H_IDLE = 0
@@ -190,18 +192,21 @@ def vertical_step(
     dt_s: float,
 ) -> tuple[np.ndarray, np.ndarray]:
     """One step of the vertical model: (altitude above home, climb rate), both (n,), up positive."""
-    want = np.clip(gains.alt_p * (target_alt_m - alt_m), -speed_down_m_s, speed_up_m_s)
+    want = target_alt_m - alt_m
+    want *= gains.alt_p
+    _clip(want, -speed_down_m_s, speed_up_m_s, out=want)
     step = gains.accel_z_m_s2 * dt_s
     if (mode == V_ALTITUDE).all():  # the usual case: everyone flying
-        climb = np.clip(want, climb_m_s - step, climb_m_s + step)
+        climb = _clip(want, climb_m_s - step, climb_m_s + step, out=want)
     else:
         landing = mode == V_LAND
         want[landing] = -land_speed_m_s[landing]
-        climb = np.clip(want, climb_m_s - step, climb_m_s + step)
+        climb = _clip(want, climb_m_s - step, climb_m_s + step)
         falling = mode == V_FALL
         climb[falling] = climb_m_s[falling] - GRAVITY_M_S2 * dt_s
         climb[mode == V_GROUND] = 0.0
-    alt = alt_m + climb * dt_s
+    alt = climb * dt_s
+    np.add(alt_m, alt, out=alt)
     on_ground = alt <= 0.0
     if on_ground.any():
         alt[on_ground] = 0.0

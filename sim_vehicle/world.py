@@ -62,6 +62,8 @@ class World:
         # wind blowing *from* from_deg moves air toward from_deg + 180
         self._wind_ne = -w.speed_m_s * np.array([math.cos(to_rad), math.sin(to_rad)])
         self._gust = np.zeros(2)
+        spec = config.vehicle
+        self._drag_per_mass_s = spec.drag_kg_s / spec.mass_kg
 
     def _interacts(self, i: int, j: int) -> bool:
         """Two vehicles touch only when their altitudes overlap (the plane is 2-D, the sky is not)."""
@@ -91,11 +93,13 @@ class World:
             f.accel_max_m_s2,
             f.lean_accel_m_s2,
             dt,
-            self.config.vehicle.drag_kg_s / self.config.vehicle.mass_kg,
+            self._drag_per_mass_s,
         )
         f.acc_cmd_ne[:] = acc
         spec = self.config.vehicle
-        forces = spec.mass_kg * acc + spec.drag_kg_s * (self.wind_ne() - f.vel_ne)
+        forces = self.wind_ne() - f.vel_ne
+        forces *= spec.drag_kg_s
+        forces += spec.mass_kg * acc
         grounded = f.h_mode == H_IDLE
         if grounded.any():
             forces[grounded] = spec.mass_kg * acc[grounded]  # no drag worth modelling on the ground
@@ -104,7 +108,6 @@ class World:
             forces[f.crashed] = 0.0
         contacts = self.physics.step(forces, dt / self.substeps, self.substeps)
         f.pos_ne[:], f.vel_ne[:] = self.physics.state()
-        live = ~f.crashed
         alt, climb = vertical_step(
             f.v_mode,
             f.alt_m,
@@ -116,15 +119,17 @@ class World:
             self.gains,
             dt,
         )
-        turning = live & (f.v_mode != V_GROUND)
         if crashed:
+            live = ~f.crashed
             f.alt_m[live] = alt[live]
             f.climb_m_s[live] = climb[live]
         else:
             f.alt_m[:] = alt
             f.climb_m_s[:] = climb
-        yaw = yaw_step(f.yaw_rad, f.target_yaw_rad, self.gains.yaw_rate_rad_s, dt)
-        f.yaw_rad[turning] = yaw[turning]
+        if not np.isnan(f.target_yaw_rad).all():  # else yaw_step would change nothing
+            turning = ~f.crashed & (f.v_mode != V_GROUND)
+            yaw = yaw_step(f.yaw_rad, f.target_yaw_rad, self.gains.yaw_rate_rad_s, dt)
+            f.yaw_rad[turning] = yaw[turning]
         return [self._collision(now_us, c) for c in contacts]
 
     def _collision(self, now_us: int, c: Contact) -> Collision:
