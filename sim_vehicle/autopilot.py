@@ -346,9 +346,11 @@ class Autopilot:
         if f.rtl_stage.any():
             self._rtl(now_us)
         self._check_fence()
-        in_auto = (f.mode == AUTO) & ~f.crashed
-        if in_auto.any():
-            self.auto.update(self, now_us, in_auto)
+        auto = f.mode == AUTO
+        if auto.any():
+            in_auto = auto & ~f.crashed
+            if in_auto.any():
+                self.auto.update(self, now_us, in_auto)
         for i in list(self._uploads):
             m = self.auto.missions[i]
             self._mission_out(i, self._mission_link[i], m.tick(now_us), self.outbox)
