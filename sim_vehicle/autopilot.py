@@ -34,6 +34,8 @@ from sim_vehicle.control import (
     V_FALL,
     V_GROUND,
     V_LAND,
+    all_of,
+    any_of,
     lean_limited_accel,
     stopping_point,
 )
@@ -313,7 +315,7 @@ class Autopilot:
         f = self.fleet
         phase = f.phase
         flying = phase == P_FLYING
-        if not flying.all():
+        if not all_of(flying):
             for i in np.flatnonzero((phase == P_TAKEOFF) & (f.alt_m >= f.takeoff_alt_m - TAKEOFF_DONE_M)):
                 self.fire(int(i), Event.REACHED_ALTITUDE)
             down = (phase == P_LANDING) | (phase == P_FALLING)
@@ -324,11 +326,11 @@ class Autopilot:
             for i in np.flatnonzero(idle):
                 self.fire(int(i), Event.DISARM_DELAY)
         guided_down = flying & (f.target_alt_m <= 0.0)
-        if guided_down.any():
+        if any_of(guided_down):
             for i in np.flatnonzero(guided_down & (f.alt_m <= 0.0) & (f.climb_m_s <= 0.0)):
                 self.fire(int(i), Event.TOUCHDOWN)
         h = f.h_mode
-        if not (h == H_POSITION).all():
+        if not all_of(h == H_POSITION):
             stale = (
                 flying
                 & ((h == H_VELOCITY) | (h == H_ACCEL))
@@ -339,17 +341,17 @@ class Autopilot:
                 self._hold_here(int(i), brake=True)
                 f.v_mode[i], f.target_alt_m[i] = V_ALTITUDE, f.alt_m[i]
             braking = h == H_BRAKE
-            if braking.any():
+            if any_of(braking):
                 braked = braking & (np.hypot(f.vel_ne[:, 0], f.vel_ne[:, 1]) < 0.2)
                 f.target_ne[braked] = f.pos_ne[braked]
                 h[braked] = H_POSITION
-        if f.rtl_stage.any():
+        if any_of(f.rtl_stage):
             self._rtl(now_us)
         self._check_fence()
         auto = f.mode == AUTO
-        if auto.any():
+        if any_of(auto):
             in_auto = auto & ~f.crashed
-            if in_auto.any():
+            if any_of(in_auto):
                 self.auto.update(self, now_us, in_auto)
         for i in list(self._uploads):
             m = self.auto.missions[i]
@@ -360,15 +362,17 @@ class Autopilot:
     def _check_fence(self) -> None:
         """Find new breaches of the fence and act on them (FENCE_ACTION)."""
         f = self.fleet
-        if not f.fence_enabled.any() and not f.fence_breach.any():
+        if not any_of(f.fence_enabled) and not any_of(f.fence_breach):
             return
         p = self.params
         flying = _AIRBORNE[f.phase] & f.fence_enabled
         bits = fence.breaches(f.pos_ne - f.home_pos_ne, f.alt_m, p.column("FENCE_RADIUS"),
                               p.column("FENCE_ALT_MAX"), flying)
-        new = np.flatnonzero((bits & ~f.fence_breach) != 0)
+        fresh = bits & ~f.fence_breach
         f.fence_breach[:] = bits
-        for i in new.tolist():
+        if not any_of(fresh):
+            return
+        for i in np.flatnonzero(fresh).tolist():
             for r in self.text(i, R.MAV_SEVERITY_CRITICAL, fence.describe(int(bits[i]))):
                 self.outbox.append((i, None, r))
             action = int(p.get(i, "FENCE_ACTION"))

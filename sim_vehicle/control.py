@@ -17,6 +17,16 @@ GRAVITY_M_S2 = 9.80665
 _clip = getattr(getattr(np, "_core", None), "umath", np).clip
 """np.clip's ufunc itself (what np.clip ends in for float arrays, without its Python layers)."""
 
+
+def any_of(a: np.ndarray) -> bool:
+    """a.any() for the per-frame paths: count_nonzero is C all the way (a.any() has Python layers)."""
+    return np.count_nonzero(a) != 0
+
+
+def all_of(a: np.ndarray) -> bool:
+    """a.all() for the per-frame paths (see any_of)."""
+    return np.count_nonzero(a) == a.size
+
 # horizontal mode of each vehicle's controller
 H_IDLE = 0
 """On the ground: no thrust (ground friction holds it)."""
@@ -131,7 +141,7 @@ class HorizontalController:
         np.divide(speed, dist, out=speed)
         v_des = np.multiply(err, speed[:, None], out=err)
         position = mode == H_POSITION
-        everyone = position.all()  # the usual case: every vehicle holding or flying to a position
+        everyone = all_of(position)  # the usual case: every vehicle holding or flying to a position
         if everyone:
             v_des += target_vel_ne
             flying = position
@@ -149,7 +159,7 @@ class HorizontalController:
             seen -= self.disturbance
             seen *= dt_s / g.disturbance_tau_s
             self.disturbance += seen
-            if not everyone and not flying.all():
+            if not everyone and not all_of(flying):
                 self.disturbance[~flying] = 0.0
             clamp_norm(self.disturbance, g.disturbance_max_m_s2, out=self.disturbance)
         acc = v_des - vel_ne
@@ -163,7 +173,7 @@ class HorizontalController:
             accel = mode == H_ACCEL
             acc[accel] = target_acc_ne[accel]
             idle = mode == H_IDLE
-            if idle.any():
+            if any_of(idle):
                 acc[idle] = -g.ground_friction_s * vel_ne[idle]
                 return self._remember(vel_ne, clamp_norm(acc, np.where(idle, np.inf, lean_accel_m_s2), out=acc),
                                       drag_per_mass_s)
@@ -196,7 +206,7 @@ def vertical_step(
     want *= gains.alt_p
     _clip(want, -speed_down_m_s, speed_up_m_s, out=want)
     step = gains.accel_z_m_s2 * dt_s
-    if (mode == V_ALTITUDE).all():  # the usual case: everyone flying
+    if all_of(mode == V_ALTITUDE):  # the usual case: everyone flying
         climb = _clip(want, climb_m_s - step, climb_m_s + step, out=want)
     else:
         landing = mode == V_LAND
@@ -208,7 +218,7 @@ def vertical_step(
     alt = climb * dt_s
     np.add(alt_m, alt, out=alt)
     on_ground = alt <= 0.0
-    if on_ground.any():
+    if any_of(on_ground):
         alt[on_ground] = 0.0
         climb[on_ground & (climb < 0)] = 0.0
     return alt, climb

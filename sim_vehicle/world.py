@@ -17,6 +17,8 @@ from sim_vehicle.control import (
     V_GROUND,
     Gains,
     HorizontalController,
+    all_of,
+    any_of,
     vertical_step,
     yaw_step,
 )
@@ -101,9 +103,9 @@ class World:
         forces *= spec.drag_kg_s
         forces += spec.mass_kg * acc
         grounded = f.h_mode == H_IDLE
-        if grounded.any():
+        if any_of(grounded):
             forces[grounded] = spec.mass_kg * acc[grounded]  # no drag worth modelling on the ground
-        crashed = f.crashed.any()
+        crashed = any_of(f.crashed)
         if crashed:
             forces[f.crashed] = 0.0
         contacts = self.physics.step(forces, dt / self.substeps, self.substeps)
@@ -126,7 +128,7 @@ class World:
         else:
             f.alt_m[:] = alt
             f.climb_m_s[:] = climb
-        if not np.isnan(f.target_yaw_rad).all():  # else yaw_step would change nothing
+        if not all_of(np.isnan(f.target_yaw_rad)):  # else yaw_step would change nothing
             turning = ~f.crashed & (f.v_mode != V_GROUND)
             yaw = yaw_step(f.yaw_rad, f.target_yaw_rad, self.gains.yaw_rate_rad_s, dt)
             f.yaw_rad[turning] = yaw[turning]

@@ -123,3 +123,11 @@ def test_hovering_fleet_with_setpoints_is_bit_identical_to_the_recorded_one():
     digest, seen, collisions = _fly(hover=True)
     assert seen["h_mode"] == {C.H_POSITION} and collisions == 0
     assert digest == HOVER_DIGEST
+
+
+def test_any_of_and_all_of_agree_with_numpy():
+    rng = np.random.default_rng(1)
+    cases = [np.zeros(0, bool), np.zeros(3, bool), np.ones(3, bool), np.array([0, 2, 0]), np.array([np.nan, 0.0])]
+    cases += [rng.random(n) < p for n in (1, 5, 40) for p in (0.0, 0.1, 0.9, 1.0)]
+    for a in cases:
+        assert C.any_of(a) == bool(a.any()) and C.all_of(a) == bool(a.all()), a
