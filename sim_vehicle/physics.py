@@ -14,8 +14,12 @@ from typing import Protocol
 import numpy as np
 import pymunk
 import pymunk.batch
-from pymunk._chipmunk import ffi as _ffi
-from pymunk._chipmunk import lib as _lib
+
+try:  # chipmunk's C calls behind pymunk.batch and Space.step, called directly: see PymunkPlane.step
+    from pymunk._chipmunk import ffi as _ffi
+    from pymunk._chipmunk import lib as _lib
+except ImportError:  # pragma: no cover - a pymunk without its private module: the public path only
+    _ffi = _lib = None
 
 from flock_mav.obstacles import ConvexPolygon, Disc, Obstacle
 from flock_mav.protocol.frames import thesis_to_ned
@@ -24,6 +28,14 @@ from sim_vehicle.config import VehicleSpec
 VEHICLE_TYPE = 1
 OBSTACLE_TYPE = 2
 NO_INDEX = -1
+DIRECT_C_PYMUNK = ("7.4.",)
+"""pymunk versions whose private internals the direct C path was checked against (the same C calls as
+its public path, so the same bits: tests/test_sim_frame_digest.py); any other version takes the public path."""
+
+
+def direct_c_available() -> bool:
+    """Whether this pymunk is one the direct C path of the physics step was checked against."""
+    return _lib is not None and pymunk.version.startswith(DIRECT_C_PYMUNK)
 
 
 @dataclass(frozen=True, slots=True)
@@ -100,6 +112,13 @@ class PymunkBackend:
         self._fields_out = pymunk.batch.BodyFields.POSITION | pymunk.batch.BodyFields.VELOCITY
         # what pymunk.batch.set_space_bodies and Space.step do in C, prepared once: their Python wrappers
         # cost more than chipmunk's step itself for a small fleet (the same C calls, so the same bits)
+        self.direct_c = direct_c_available()
+        if self.direct_c:
+            self._prepare_direct_c()
+        self._native_order()
+
+    def _prepare_direct_c(self) -> None:
+        """The batch records and iterators chipmunk's calls take, made once for the run."""
         self._set_forces = _ffi.new("pmBatchedData *")
         self._set_forces.fields = pymunk.batch.BodyFields.FORCE.value
         self._set_forces.floatArray = self._buf_in._float_arr
@@ -110,7 +129,6 @@ class PymunkBackend:
         self._get_state.intArray = self._buf_out._int_arr
         self._set_iter = _ffi.addressof(_lib, "pmSpaceBodySetIteratorFuncBatched")
         self._get_iter = _ffi.addressof(_lib, "pmSpaceBodyGetIteratorFuncBatched")
-        self._native_order()
 
     def _native_order(self) -> None:
         """Map pymunk's batch order (every body, static ones included) to our vehicle indices."""
@@ -153,7 +171,10 @@ class PymunkBackend:
 
     def state(self) -> tuple[np.ndarray, np.ndarray]:
         self._buf_out.clear()
-        _lib.cpSpaceEachBody(self._space._space, self._get_iter, self._get_state)
+        if self.direct_c:
+            _lib.cpSpaceEachBody(self._space._space, self._get_iter, self._get_state)
+        else:
+            pymunk.batch.get_space_bodies(self._space, self._fields_out, self._buf_out)
         raw = np.frombuffer(self._buf_out.float_buf(), dtype=np.float64).reshape(-1, 4)[self._slots]
         pos = np.empty((self.n, 2))
         vel = np.empty((self.n, 2))
@@ -166,8 +187,9 @@ class PymunkBackend:
         per_record[self._slots] = np.asarray(forces_ne, dtype=np.float64)[self._slot_vehicle]
         self._new = []
         space = self._space
-        if space._bodies_to_check or space._add_later or space._remove_later or space._post_step_callbacks:
-            for k in range(substeps):  # pymunk's own path: it has checks or deferred work to do
+        if not self.direct_c or (space._bodies_to_check or space._add_later or space._remove_later
+                                 or space._post_step_callbacks):
+            for k in range(substeps):  # pymunk's own path: another version, or checks or deferred work to do
                 self._substep = k
                 pymunk.batch.set_space_bodies(space, pymunk.batch.BodyFields.FORCE, self._buf_in)
                 space.step(dt_s)

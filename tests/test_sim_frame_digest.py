@@ -13,12 +13,15 @@ import hashlib
 import math
 
 import numpy as np
+import pytest
 
 from flock_mav.protocol import codec
 from flock_mav.protocol.dialect import mavlink as M
 from flock_mav.protocol.modes import CopterMode
 from sim_vehicle import control as C
+from sim_vehicle import physics
 from sim_vehicle.config import SimConfig, Wind
+from sim_vehicle.physics import direct_c_available
 from sim_vehicle.sim import Simulation
 from sim_vehicle.state import CRASHED, FALLING, FLYING, GROUND_DISARMED, LANDING
 
@@ -123,6 +126,14 @@ def test_hovering_fleet_with_setpoints_is_bit_identical_to_the_recorded_one():
     digest, seen, collisions = _fly(hover=True)
     assert seen["h_mode"] == {C.H_POSITION} and collisions == 0
     assert digest == HOVER_DIGEST
+
+
+@pytest.mark.skipif(not direct_c_available(), reason="this pymunk takes the public path already")
+def test_pymunks_public_path_gives_the_same_bits(monkeypatch: pytest.MonkeyPatch) -> None:
+    """With a pymunk version the direct C path was not checked against, the public path flies the same."""
+    monkeypatch.setattr(physics, "direct_c_available", lambda: False)
+    digest, _, collisions = _fly()
+    assert collisions > 0 and digest == DIGEST
 
 
 def test_any_of_and_all_of_agree_with_numpy():
