@@ -24,7 +24,15 @@ import numpy as np
 from flock_mav.errors import FlockMavError
 from flock_mav.protocol import codec
 from flock_mav.protocol.dialect import mavlink
-from flock_mav.protocol.link_security import LinkSecurity, StoredKey, SysidPolicy, load_stored_key, save_stored_key
+from flock_mav.protocol.link_security import (
+    LinkSecurity,
+    StoredKey,
+    SysidPolicy,
+    frame_ids,
+    load_stored_key,
+    save_stored_key,
+    split_frames,
+)
 from flock_mav.protocol.tlog import TlogWriter
 from sim_vehicle.core import TELEMETRY
 
@@ -407,9 +415,17 @@ class LinkPort:
         """Inbound frames for this vehicle from a ground-station out (gcs_out.py) -> datagrams it receives now.
 
         Judged by `security` (the out's judge for this vehicle), never paired with this link's own
-        peers; a refused command is answered through `reply` (the out's socket).
+        peers; a refused command is answered through `reply` (the out's socket). The out is unsigned, so
+        on a signed link its SETUP_SIGNING is refused as unsigned (it would set or drop the link's key).
         """
         verdict = security.inbound(datagram, None)
+        data = verdict.data
+        if data and self.security is not None and self.security.signed:
+            frames = split_frames(data)
+            kept = [f for f in frames if frame_ids(f)[2] != mavlink.MAVLINK_MSG_ID_SETUP_SIGNING]
+            for _ in range(len(frames) - len(kept)):
+                security.counters.refuse("unsigned")
+            data = b"".join(kept)
         tap = self.endpoint.tap
 
         def answer(ack: bytes) -> None:
@@ -419,9 +435,9 @@ class LinkPort:
 
         for frame in verdict.denied:
             self._deny(frame, answer)
-        if not verdict.data:
+        if not data:
             return []
-        out = self.top.deliver(verdict.data, self.clock_us())
+        out = self.top.deliver(data, self.clock_us())
         self._tap_in(out)
         return out
 

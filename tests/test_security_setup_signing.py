@@ -134,3 +134,24 @@ def test_a_stored_key_file_is_owner_only_and_checked(tmp_path):
         load_stored_key(p)
     assert load_stored_key(tmp_path / "none") is None
     assert M.MAVLINK_MSG_ID_SETUP_SIGNING == 256
+
+
+def test_an_unsigned_ground_station_out_cannot_rekey_a_signed_vehicle():
+    """What an out (gcs_out.py) brings is judged unsigned, so on a signed vehicle it must not carry
+    SETUP_SIGNING: else any sender from the out's address could set the key, or turn signing off."""
+    key = bytes(31) + b"\x01"
+    port = LinkPort(SinkEndpoint(), codec.Channel(1, 1), lambda: 0,
+                    LinkSecurity(key, LINK_GROUND, SysidPolicy(), time.time))
+    out_judge = LinkSecurity(None, LINK_GROUND, SysidPolicy(), time.time)
+    station = parser(255, 190)
+    heartbeat = bytes(station.heartbeat_encode(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0).pack(station))
+    rekey = bytes(station.setup_signing_encode(1, 1, list(KEY_B), 5).pack(station))
+    (got,) = port.deliver_from(heartbeat + rekey, out_judge, lambda _ack: None)
+    msgs, bad = codec.decode_datagram(parser(), got)
+    assert [m.get_type() for m in msgs] == ["HEARTBEAT"] and bad == 0  # the rest of the datagram still arrives
+    assert out_judge.counters.refused["unsigned"] == 1
+    # an unsigned vehicle takes it from the out as from any link (ArduPilot, signing off)
+    port = LinkPort(SinkEndpoint(), codec.Channel(1, 1), lambda: 0, LinkSecurity(None, LINK_GROUND, SysidPolicy(),
+                                                                                   time.time))
+    (got,) = port.deliver_from(rekey, out_judge, lambda _ack: None)
+    assert [m.get_type() for m in codec.decode_datagram(parser(), got)[0]] == ["SETUP_SIGNING"]
