@@ -162,3 +162,18 @@ def test_the_searched_thesis_detector_counterexample_replays(capsys):
     sound = told_params("ft", 1, "async")  # the default detector: threshold 2k
     tracker, _ = rp.replay(rp.engine_config(head, sound, events, crashes), "unchanged")
     assert tracker.false_suspicions == 0
+
+
+def test_the_cli_names_a_bad_replay_file_or_out_path_instead_of_a_traceback(tmp_path, capsys):
+    garbled = tmp_path / "garbled.jsonl"
+    garbled.write_text("not json\n")
+    headless = tmp_path / "headless.jsonl"
+    headless.write_text(json.dumps({"search": {"algorithm": "ft"}}) + "\n")  # a header without the rest
+    for path in (tmp_path / "missing.jsonl", garbled, headless):
+        assert main(["search", "--replay", str(path)]) == 2
+        err = capsys.readouterr().err
+        assert "--replay" in err and str(path) in err and "Traceback" not in err
+    out = tmp_path / "no-such-folder" / "worst.jsonl"
+    assert main(["search", "--n", "3", "--depth", "2", "--out", str(out)]) == 2  # said before searching
+    assert "--out" in capsys.readouterr().err and not out.parent.exists()
+

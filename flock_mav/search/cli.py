@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -120,6 +121,9 @@ def run(args: argparse.Namespace) -> int:
     Exit 0; 1 when the engine's replay gives another figure than the search (a model mismatch)."""
     if args.replay:
         return _replay_file(args)
+    for option, path in (("--out", args.out), ("--out-false", args.out_false)):
+        if path and not Path(path).resolve().parent.is_dir():  # said now, not after the search
+            raise ParameterError(option, "its folder does not exist", path)
     spec, given = spec_from_args(args)
     if args.method == "exhaustive":
         res = search(spec, args.figure, args.depth, max_nodes=args.max_nodes)
@@ -152,7 +156,7 @@ def run(args: argparse.Namespace) -> int:
             out["lcm_command"] = rp.lcm_command(head, args.out, given)
     first = res.first_false_suspicion
     if args.out_false and first is not None:
-        rp.write(args.out_false, first, {**meta, "worst": first.tracker.shown()})
+        rp.write(args.out_false, first, {**meta, "worst": first.tracker.shown()}, "--out-false")
         out["out_false"] = args.out_false
     if args.json:
         print(json.dumps(out, default=_plain))
@@ -182,8 +186,17 @@ def _replay_file(args: argparse.Namespace) -> int:
                              args.replay)
     from flock_mav import algorithms
 
-    params = params_from_mapping(algorithms.get(head["algorithm"]).Params, head["params"], where="header.params")
-    tracker, result = rp.replay(rp.engine_config(head, params, events, crashes), head["figure"])
+    try:
+        params = params_from_mapping(algorithms.get(head["algorithm"]).Params, head["params"], where="header.params")
+        cfg = rp.engine_config(head, params, events, crashes)
+        if head["figure"] not in FIGURES:
+            raise ValueError(f"figure {head['figure']!r}")
+        float(head["worst"])
+    except ParameterError:
+        raise
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ParameterError("--replay", f"its search header lacks or garbles {exc}", args.replay) from None
+    tracker, result = rp.replay(cfg, head["figure"])
     summary = result.summary
     out = {"figure": head["figure"], "recorded": head["worst"], "replayed": tracker.shown(),
            "replayed_false_suspicions": tracker.false_suspicions, "replayed_realized_k": summary["realized_k"],

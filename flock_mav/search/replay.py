@@ -16,6 +16,8 @@ from typing import Any
 
 import numpy as np
 
+from flock_mav.atomic import write_text_atomic
+from flock_mav.errors import ParameterError
 from flock_mav.lcm.config import CrashFault, EngineConfig
 from flock_mav.lcm.engine import RunResult
 from flock_mav.lcm.engine import run as run_engine
@@ -30,25 +32,38 @@ def header(state: State, meta: dict[str, Any]) -> dict[str, Any]:
     return {"search": {**meta, "crashes": [{"robot": c.robot, "at_time": c.at_time} for c in state.crash_faults]}}
 
 
-def write(path: str | Path, state: State, meta: dict[str, Any]) -> None:
-    """Write the schedule that led to `state`."""
+def write(path: str | Path, state: State, meta: dict[str, Any], option: str = "--out") -> None:
+    """Write the schedule that led to `state`, atomically (ParameterError naming `option` if it cannot)."""
     lines = [json.dumps(header(state, meta)), *(json.dumps(e.to_dict()) for e in state.events)]
-    Path(path).write_text("\n".join(lines) + "\n")
+    try:
+        write_text_atomic(path, "\n".join(lines) + "\n")
+    except OSError as exc:
+        raise ParameterError(option, f"cannot write it: {exc.strerror}", str(path)) from None
 
 
 def read(path: str | Path) -> tuple[dict[str, Any], list[ScheduleEvent], tuple[CrashFault, ...]]:
-    """The header, the decisions and the crashes of a schedule file."""
+    """The header, the decisions and the crashes of a schedule file (ParameterError for `--replay` if it
+    cannot be read or is not such a file)."""
     head: dict[str, Any] = {}
     events: list[ScheduleEvent] = []
-    for line in Path(path).read_text().splitlines():
-        if not line.strip():
-            continue
-        d = json.loads(line)
-        if "search" in d:
-            head = d["search"]
-        elif "kind" in d:
-            events.append(ScheduleEvent.from_dict(d))
-    crashes = tuple(CrashFault(int(c["robot"]), at_time=float(c["at_time"])) for c in head.get("crashes", []))
+    try:
+        text = Path(path).read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ParameterError("--replay", f"cannot read it: {getattr(exc, 'strerror', None) or exc}",
+                             str(path)) from None
+    try:
+        for line in text.splitlines():
+            if not line.strip():
+                continue
+            d = json.loads(line)
+            if "search" in d:
+                head = d["search"]
+            elif "kind" in d:
+                events.append(ScheduleEvent.from_dict(d))
+        crashes = tuple(CrashFault(int(c["robot"]), at_time=float(c["at_time"])) for c in head.get("crashes", []))
+    except (ValueError, KeyError, TypeError, AttributeError) as exc:
+        raise ParameterError("--replay", f"not a schedule file written by `flock-mav search --out` ({exc!r})",
+                             str(path)) from None
     return head, events, crashes
 
 
