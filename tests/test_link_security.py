@@ -264,3 +264,24 @@ def test_review_counts_signed_frames_and_reads_the_runs_refusals():
     got = run_refusals(summary)
     assert got is not None and got["refused_total"] == 3 and got["control_requests_refused"] == 3
     assert run_refusals({"final_status": {}}) is None and run_refusals(None) is None
+
+
+def test_a_new_key_never_takes_a_links_timestamps_back():
+    """SETUP_SIGNING mid-stream: a peer keeps its replay state per (sysid, compid, link id) whatever the key
+    (pymavlink does), so the link's first frame under the new key must still be stamped after its last."""
+    clock = Clock()
+    g = guard(clock=clock, clock_every=16)
+    burst = [g.outbound(unsigned(1, 1)) for _ in range(20)]  # a bundle in one instant: stamps run ahead
+    assert int.from_bytes(burst[-1][-12:-6], "little") > ls.timestamp_of(clock.t)
+    mav = parser(255, 190)  # the ground station
+    mav.signing.secret_key = KEY
+    for f in burst:
+        assert mav.decode(bytearray(f)).get_type() == "HEARTBEAT"
+    new_key = ls.key_from_passphrase("another")
+    g.set_key(new_key, 0)
+    mav.signing.secret_key = new_key  # it took the new key too (MAVProxy's `signing setup`)
+    first = g.outbound(unsigned(1, 1))
+    assert mav.decode(bytearray(first)).get_type() == "HEARTBEAT"  # not refused as a replay
+    g.set_key(None)  # signing off, then on again: still after
+    g.set_key(KEY, 0)
+    assert int.from_bytes(g.outbound(unsigned(1, 1))[-12:-6], "little") > int.from_bytes(first[-12:-6], "little")

@@ -402,6 +402,8 @@ class LinkSecurity:
         self.require_signed = require_signed
         self.signer: Signer | None = None
         self.verifier: Verifier | None = None
+        self._last_stamp = 0
+        """The last timestamp signed on this link under an earlier key."""
         self.set_key(key)
         self.policy = policy
         self.clock_s = clock_s
@@ -418,13 +420,16 @@ class LinkSecurity:
 
     def set_key(self, key: bytes | None, timestamp: int = 0) -> None:
         """Sign and verify with `key` from now on (None: unsigned); what leaves is stamped after
-        `timestamp` (SETUP_SIGNING's initial timestamp) or the clock, whichever is later. A new key
-        starts new streams: the old key's replay state means nothing to it."""
+        `timestamp` (SETUP_SIGNING's initial timestamp), the clock and the link's last stamp, whichever
+        is latest (a peer keeps its replay state per stream whatever the key, as pymavlink does). What
+        arrives starts new streams: the old key's replay state means nothing to the new key."""
+        if self.signer is not None:
+            self._last_stamp = self.signer.timestamp
         if key is None:
             self.signer = self.verifier = None
             return
         self.signer = Signer(key, self.link_id, self.clock_s, self.clock_every)
-        self.signer.timestamp = max(0, timestamp - 1)
+        self.signer.timestamp = max(0, timestamp - 1, self._last_stamp)
         self.verifier = Verifier(key, self.clock_s) if self.require_signed else None
 
     def outbound(self, frame: bytes) -> bytes:
