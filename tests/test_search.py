@@ -177,3 +177,11 @@ def test_the_cli_names_a_bad_replay_file_or_out_path_instead_of_a_traceback(tmp_
     assert main(["search", "--n", "3", "--depth", "2", "--out", str(out)]) == 2  # said before searching
     assert "--out" in capsys.readouterr().err and not out.parent.exists()
 
+
+
+def test_a_crash_robot_that_does_not_exist_is_refused(capsys):
+    for robot in ("9", "-1"):
+        assert main(["search", "--n", "4", "--figure", "latency", "--crash-robot", robot, "--depth", "2"]) == 2
+        assert "crash" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="crash_robots"):
+        spec(n=4, crashes=1, crash_robots=(4,))

@@ -68,6 +68,8 @@ class Spec:
             raise ParameterError("k", "must be >= 1", self.k)
         if not self.durations or min(self.durations) < 0:
             raise ParameterError("durations", "need at least one Move length, each >= 0 ticks", self.durations)
+        if any(not 0 <= r < len(self.start) for r in self.crash_robots):
+            raise ParameterError("crash_robots", f"robots are 0..{len(self.start) - 1}", self.crash_robots)
 
     @property
     def n(self) -> int:
