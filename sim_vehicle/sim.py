@@ -26,14 +26,14 @@ from flock_mav.errors import ParameterError
 from flock_mav.protocol import codec
 from flock_mav.protocol.dialect import mavlink, parser
 from flock_mav.protocol.identity import AGENT_COMPID, AUTOPILOT_COMPID
-from flock_mav.protocol.link_security import SWARM_LINK_ID, LinkSecurity, SysidPolicy, totals
+from flock_mav.protocol.link_security import SWARM_LINK_ID, LinkSecurity, StoredKey, SysidPolicy, totals
 from flock_mav.protocol.link_security import summary_line as security_line
 from flock_mav.protocol.modes import mode_name
 from flock_mav.protocol.ports import LOCALHOST, companion_port, control_port, ground_port, swarm_port
 from flock_mav.protocol.tlog import TlogWriter
 from flock_mav.signals import StopSignals
 from sim_vehicle import inbound
-from sim_vehicle.config import SimConfig
+from sim_vehicle.config import SimConfig, is_loopback
 from sim_vehicle.control_interface import ControlServer, Deferred
 from sim_vehicle.core import REPLY, SimCore
 from sim_vehicle.faults import Delayed, DialectOff, Lossy, Silenced, SnapshotsStopped
@@ -160,12 +160,26 @@ class Simulation:
             # SETUP_SIGNING: the vehicle's key storage (a stored key is the one it starts with)
             store = KeyStore(self.ports[i], stored_key_path(sec.storage, i) if sec.storage else None,
                              sec.unsigned_ground)
-            store.load()
+            stored = store.load()
+            if stored is not None:
+                self._check_stored_key(i, stored, store.path)
             core.autopilot.key_stores.append(store)
             if not c.perception.dialect:
                 self.ports[i][LINK_COMPANION].wrap(DialectOff)
             if c.perception.telemetry:
                 self._swarm.append(self._open_swarm(i, sink, unix_us))
+
+    def _check_stored_key(self, i: int, stored: StoredKey, path: Path | None) -> None:
+        """A key a ground station stored (SETUP_SIGNING) wins over --signing-key, as on ArduPilot: say so,
+        and refuse a stored "signing off" on a non-loopback --bind without --insecure."""
+        c = self.config
+        if stored.disables and not is_loopback(c.bind) and not c.security.insecure:
+            raise ParameterError("bind", f"vehicle {i}'s storage ({path}) turns signing off, which on a "
+                                 "non-loopback address lets anyone on the network fly it; remove that file, or "
+                                 "add --insecure to accept that", c.bind)
+        what = "signing off" if stored.disables else "its own key"
+        print(f"sim-vehicle: vehicle {i} starts with {what}, stored by SETUP_SIGNING in {path} "
+              "(it overrides --signing-key)", file=sys.stderr)
 
     def _open_swarm(self, i: int, sink: bool, unix_us: Callable[[], int]) -> UdpEndpoint | SinkEndpoint:
         c = self.config

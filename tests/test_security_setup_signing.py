@@ -155,3 +155,27 @@ def test_an_unsigned_ground_station_out_cannot_rekey_a_signed_vehicle():
                                                                                    time.time))
     (got,) = port.deliver_from(rekey, out_judge, lambda _ack: None)
     assert [m.get_type() for m in codec.decode_datagram(parser(), got)[0]] == ["SETUP_SIGNING"]
+
+
+def test_a_stored_signing_off_is_refused_on_a_non_loopback_bind_without_insecure(tmp_path, capsys):
+    """--bind 0.0.0.0 with --signing-key is allowed, but a stored "signing off" (SETUP_SIGNING all zeros)
+    would start the vehicle unsigned on every address: refused, naming the file, unless --insecure."""
+    from flock_mav.errors import ParameterError
+    from sim_vehicle.config import Security
+    from sim_vehicle.sim import Simulation
+
+    save_stored_key(stored_key_path(tmp_path, 0), StoredKey(bytes(32), 0))
+
+    def config(insecure: bool) -> SimConfig:
+        return SimConfig(count=1, speedup=math.inf, bind="0.0.0.0",
+                         security=Security(signing_key=KEY_B, storage=tmp_path, insecure=insecure))
+
+    with pytest.raises(ParameterError, match="turns signing off") as exc:
+        Simulation(config(insecure=False), sink=True)
+    assert str(stored_key_path(tmp_path, 0)) in str(exc.value)
+    sim = Simulation(config(insecure=True), sink=True)
+    try:
+        assert not sim.core.autopilot.key_stores[0].signing()
+        assert "starts with signing off, stored by SETUP_SIGNING" in capsys.readouterr().err
+    finally:
+        sim.close()
