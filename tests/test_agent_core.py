@@ -14,6 +14,7 @@ from flock_mav.agent.core import (
     MAV_STATE_ACTIVE,
     MAV_STATE_STANDBY,
     POSITION_ONLY_TYPE_MASK,
+    STREAM_DEFAULT,
     STREAM_OFF,
     AgentConfig,
     AgentCore,
@@ -93,6 +94,23 @@ def test_the_agent_turns_off_the_streams_it_does_not_read_when_it_hears_its_vehi
     kept = {mavlink.mavlink_map[int(o.fields["param1"])].msgname
             for o in tele.receive(_heartbeat(), 0.0) if _streams_off(o)}
     assert kept == set(AUTOPILOT_STREAMS) - {"GLOBAL_POSITION_INT"}  # telemetry reads it (its clock)
+
+
+def test_at_exit_the_agent_puts_back_at_their_default_rates_the_streams_it_changed():
+    alg = algorithms.get("move-right")
+    core = AgentCore(alg, alg.Params(), AgentConfig(altitude_m=10.0))
+    assert core.streams_restored() == []  # it never heard its vehicle: it changed nothing
+    off = {int(o.fields["param1"]) for o in core.receive(_heartbeat(), 0.0) if _streams_off(o)}
+    back = core.streams_restored()
+    assert {int(o.fields["param1"]) for o in back} == off
+    assert all(o.fields["command"] == MAV_CMD_SET_MESSAGE_INTERVAL and o.fields["param2"] == STREAM_DEFAULT
+               and o.fields["target_system"] == SYSID for o in back)
+    tele = AgentCore(alg, alg.Params(), AgentConfig(altitude_m=10.0, perception="telemetry"))
+    for m in (_heartbeat(), _local(-10.0), _origin()):
+        tele.receive(m, 0.0)
+    names = {mavlink.mavlink_map[int(o.fields["param1"])].msgname for o in tele.streams_restored()}
+    assert "GLOBAL_POSITION_INT" not in names  # it reads it: never turned off
+    assert "LOCAL_POSITION_NED" in names  # it asked its own position at 20 Hz: that goes back too
 
 
 def test_no_setpoint_until_armed_guided_and_at_altitude():

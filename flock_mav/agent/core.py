@@ -54,6 +54,8 @@ MAV_CMD_SET_MESSAGE_INTERVAL = 511
 MAV_CMD_REQUEST_MESSAGE = 512
 STREAM_OFF = -1.0
 """SET_MESSAGE_INTERVAL's interval that turns a stream off."""
+STREAM_DEFAULT = 0.0
+"""SET_MESSAGE_INTERVAL's interval that puts a stream back at the autopilot's default rate."""
 OWN_POSITION_HZ = AGENT_CLOCK_HZ
 """With telemetry perception the agent asks its vehicle for LOCAL_POSITION_NED at this rate: its own
 position at a Look, and its clock (the vehicle's time_boot_ms), are then at most 50 ms old."""
@@ -205,6 +207,7 @@ class AgentCore:
         self._own_looks = 0
         self._rng = np.random.default_rng(c.seed)
         self._interval_asked = False
+        self._streams_changed = False
         self.assembler = Assembler()
         self.memory: Any = None if self.algorithm.oblivious else self.algorithm.initial_memory(self.params)
         self.sysid: int | None = self.config.sysid
@@ -357,8 +360,18 @@ class AgentCore:
         if self.sysid is None:
             return []
         reads = self.reads()
+        self._streams_changed = True
         return [self._command(MAV_CMD_SET_MESSAGE_INTERVAL, float(msg_id(name)), STREAM_OFF)
                 for name in AUTOPILOT_STREAMS if name not in reads]
+
+    def streams_restored(self) -> list[Outgoing]:
+        """At exit: every stream rate the agent changed back at its default (interval 0), so that whoever
+        else shares the link (a ground station behind a router on the companion) gets them again."""
+        if self.sysid is None or not self._streams_changed:
+            return []
+        names = [name for name in AUTOPILOT_STREAMS if name not in self.reads()]
+        names += ["LOCAL_POSITION_NED"] if self._interval_asked else []
+        return [self._command(MAV_CMD_SET_MESSAGE_INTERVAL, float(msg_id(name)), STREAM_DEFAULT) for name in names]
 
     def _ask_own_position(self) -> list[Outgoing]:
         """Once: LOCAL_POSITION_NED at OWN_POSITION_HZ, and HOME_POSITION now (it streams at 0.2 Hz)."""

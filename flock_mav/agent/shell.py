@@ -148,6 +148,8 @@ class AgentProcess:
                 self._write_notes()
         finally:
             stops.restore()
+            with contextlib.suppress(OSError):  # the streams it turned off, back on for others on the link
+                self._send_all(self.core.streams_restored())
             self._write_notes()  # a Look's note left when the vehicle went quiet (a crash) is not lost
             last = self._record("stop", reason=self.stop_reason, received=self._received())
             if self.log is not None:
