@@ -7,6 +7,7 @@ as many choices left and a worst-so-far no better is not expanded again (its fut
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -75,8 +76,14 @@ class Best:
                             nodes, pruned, depth, exhaustive, method, undetected=self.undetected)
 
 
-def search(spec: Spec, figure: str, depth: int, max_nodes: int = 200_000) -> SearchResult:
-    """Every schedule of up to `depth` choices from the spec's start (stops after max_nodes states)."""
+PROGRESS_EVERY = 256
+"""States between two calls of a search's progress callback."""
+
+
+def search(spec: Spec, figure: str, depth: int, max_nodes: int = 200_000,
+           progress: Callable[[int], None] | None = None) -> SearchResult:
+    """Every schedule of up to `depth` choices from the spec's start (stops after max_nodes states);
+    `progress(states)` is called every PROGRESS_EVERY states (a long search's sign of life)."""
     if depth < 1 or max_nodes < 1:
         raise ParameterError("depth/max_nodes", "need depth >= 1 and max_nodes >= 1", (depth, max_nodes))
     best = Best(spec, figure)
@@ -91,6 +98,8 @@ def search(spec: Spec, figure: str, depth: int, max_nodes: int = 200_000) -> Sea
             complete = False
             break
         nodes += 1
+        if progress is not None and nodes % PROGRESS_EVERY == 0:
+            progress(nodes)
         best.offer(s)
         left = depth - len(s.choices)
         if left == 0:

@@ -10,10 +10,12 @@ states (`max_nodes`, all restarts together); the same seed gives the same search
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from flock_mav.errors import ParameterError
-from flock_mav.search.exhaustive import Best, SearchResult, tracker_for
+from flock_mav.search.exhaustive import PROGRESS_EVERY, Best, SearchResult, tracker_for
 from flock_mav.search.model import Spec, State, apply, choices, initial_state
 
 EXPLORE_SHARE = 0.5
@@ -21,8 +23,9 @@ EXPLORE_SHARE = 0.5
 
 
 def beam_search(spec: Spec, figure: str, depth: int, width: int = 64, restarts: int = 4, seed: int = 0,
-                max_nodes: int = 200_000) -> SearchResult:
-    """The worst schedule of up to `depth` choices that the beam finds (not a proof: a lower bound)."""
+                max_nodes: int = 200_000, progress: Callable[[int], None] | None = None) -> SearchResult:
+    """The worst schedule of up to `depth` choices that the beam finds (not a proof: a lower bound);
+    `progress(states)` is called every PROGRESS_EVERY states."""
     if depth < 1 or width < 1 or restarts < 1 or max_nodes < 1:
         raise ParameterError("depth/width/restarts/max_nodes", "each must be >= 1", (depth, width, restarts, max_nodes))
     rng = np.random.default_rng(seed)
@@ -43,6 +46,8 @@ def beam_search(spec: Spec, figure: str, depth: int, width: int = 64, restarts: 
                         break
                     child = apply(spec, s, c)
                     nodes += 1
+                    if progress is not None and nodes % PROGRESS_EVERY == 0:
+                        progress(nodes)
                     best.offer(child)
                     key = (child.key(), child.tracker.value)
                     if key in seen:
