@@ -185,3 +185,50 @@ def test_a_crash_robot_that_does_not_exist_is_refused(capsys):
         assert "crash" in capsys.readouterr().err
     with pytest.raises(ValueError, match="crash_robots"):
         spec(n=4, crashes=1, crash_robots=(4,))
+
+
+def test_no_detection_within_the_depth_is_said_and_no_empty_schedule_is_written(tmp_path, capsys):
+    out = tmp_path / "worst.jsonl"
+    argv = ["search", "--model", "async", "--figure", "latency", "--n", "4", "--k", "2", "--depth", "3"]
+    assert main([*argv, "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "no crash is detected within 3 decisions" in text and "worst latency: 0" not in text
+    assert "nothing written" in text and not out.exists()
+    assert main([*argv, "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["worst_choices"] == []
+
+
+def test_the_text_names_the_scope_once_and_the_decisions_in_words(capsys):
+    assert main(["search", "--model", "ssync", "--figure", "latency", "--n", "4", "--k", "1", "--depth", "4"]) == 0
+    text = capsys.readouterr().out
+    assert "exhaustive, exhaustive" not in text and "exhaustive: every schedule" in text
+    assert "worst latency: 2" in text  # Lemma 2's k + 1 is reached by depth 4
+    decisions = next(line for line in text.splitlines() if line.startswith("worst schedule's decisions: "))
+    assert "(" not in decisions and "crash " in decisions and "round " in decisions
+
+
+@pytest.mark.parametrize(("option", "value"), [("--seed", "-1"), ("--random", "-1"), ("--width", "0"),
+                                               ("--durations", "-1"), ("--k", "0"), ("--depth", "0")])
+def test_a_bad_option_is_one_error_line_naming_it(option, value, capsys):
+    assert main(["search", "--depth", "2", "--method", "beam", option, value]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and option in err[0] and "Traceback" not in err[0]
+
+
+def test_a_crash_figure_at_n_3_names_the_option_and_the_bound(capsys):
+    assert main(["search", "--figure", "latency", "--n", "3"]) == 2
+    err = capsys.readouterr().err
+    assert "--n" in err and "n - 3" in err
+
+
+def test_progress_is_reported_at_most_once_a_second(capsys, monkeypatch):
+    from flock_mav.search import cli
+
+    clock = iter([0.0, 0.5, 1.2, 1.3, 2.4, 2.5])
+    monkeypatch.setattr(cli.time, "monotonic", lambda: next(clock))
+    p = cli.Progress(1000)
+    for nodes in (256, 512, 768, 1024):
+        p(nodes)
+    p.done(1100)
+    lines = capsys.readouterr().err.splitlines()
+    assert [line.split()[1] for line in lines] == ["512", "1024", "done,"]

@@ -16,6 +16,8 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -32,7 +34,7 @@ from flock_mav.search.baseline import random_sweep
 from flock_mav.search.exhaustive import SearchResult, search
 from flock_mav.search.figures import CRASH_FIGURES, FIGURES
 from flock_mav.search.guided import beam_search
-from flock_mav.search.model import Spec, told_params
+from flock_mav.search.model import DELTA, FULL, Spec, told_params
 
 FORMED = "formed"
 """A start already in F_T's formation (its polygon of edge d_m, leader at the origin)."""
@@ -42,12 +44,18 @@ FRAME_OFFSET_M = 100.0
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Options of `flock-mav search`."""
+    p.epilog = ("latency and reform crash a robot: they need --n 4 or more. An exhaustive search visits a few "
+                "thousand states a second, and each decision more multiplies them: --depth 6 at n = 3-4 takes "
+                "seconds to minutes; --max-nodes stops it short (then not exhaustive); progress goes to stderr. "
+                "Exit 0 (also when nothing moves the figure within the depth, e.g. no crash detected: said, "
+                "and --out writes nothing), 1 when the engine's replay disagrees, 2 for a bad option.")
     p.add_argument("--algorithm", default="ft", help="an algorithm (ft, fr, fr-mc, ...)")
     p.add_argument("--model", default="ssync", choices=MODELS)
     p.add_argument("--figure", default="unchanged", choices=FIGURES)
     p.add_argument("--n", type=int, default=3, help="robots (3-4 for an exhaustive search)")
     p.add_argument("--k", type=int, default=1, help="k of the k-bounded scheduler (told to the robots)")
-    p.add_argument("--depth", type=int, default=6, help="decisions: rounds (fsync, ssync) or events (async)")
+    p.add_argument("--depth", type=int, default=6,
+                   help="decisions: rounds (fsync, ssync) or events (async); 6-8 is affordable at n = 3-4")
     p.add_argument("--seed", type=int, default=0, help="the engine's seed: its start and frames")
     p.add_argument("--layout", default="random", choices=(*LAYOUTS, FORMED))
     p.add_argument("--stops", action="store_true", help="also search Moves stopped after delta (Assumption 1)")
@@ -100,13 +108,26 @@ def _params(args: argparse.Namespace) -> tuple[Any, dict[str, str]]:
 
 def spec_from_args(args: argparse.Namespace) -> tuple[Spec, dict[str, str]]:
     """The searched model from the options."""
-    if not 3 <= args.n <= 8 or args.depth < 1 or args.max_nodes < 1:
-        raise ParameterError("--n/--depth/--max-nodes", "need 3 <= n <= 8, depth >= 1, max-nodes >= 1",
-                             (args.n, args.depth, args.max_nodes))
+    if not 3 <= args.n <= 8:
+        raise ParameterError("--n", "need 3 <= n <= 8", args.n)
+    if args.figure in CRASH_FIGURES and args.n < 4:
+        raise ParameterError("--n", f"--figure {args.figure} crashes a robot, and F_T tolerates at most n - 3 "
+                             "crashes: use --n 4 or more", args.n)
+    for option, value, least in (("--depth", args.depth, 1), ("--k", args.k, 1), ("--max-nodes", args.max_nodes, 1),
+                                 ("--width", args.width, 1), ("--restarts", args.restarts, 1),
+                                 ("--seed", args.seed, 0), ("--search-seed", args.search_seed, 0),
+                                 ("--random", args.random, 0)):
+        if value < least:
+            raise ParameterError(option, f"must be >= {least}", value)
     try:
         durations = tuple(int(x) for x in str(args.durations).split(","))
     except ValueError:
         raise ParameterError("--durations", "a comma list of ticks", args.durations) from None
+    if min(durations) < 0:
+        raise ParameterError("--durations", "each Move length must be >= 0 ticks", args.durations)
+    for r in args.crash_robot:
+        if not 0 <= r < args.n:
+            raise ParameterError("--crash-robot", f"robots are 0..{args.n - 1}", r)
     params, given = _params(args)
     crashes = 1 if args.figure in CRASH_FIGURES else 0
     start = engine_start(args.layout, args.n, args.seed, float(getattr(params, "d_m", 1.0)))
@@ -118,17 +139,22 @@ def spec_from_args(args: argparse.Namespace) -> tuple[Spec, dict[str, str]]:
 def run(args: argparse.Namespace) -> int:
     """Search (or replay a file), replay the worst schedule in the engine, print both figures.
 
-    Exit 0; 1 when the engine's replay gives another figure than the search (a model mismatch)."""
+    Exit 0 (also when no schedule within the depth moves the figure above 0, e.g. no crash detected:
+    said in the output, and --out writes nothing); 1 when the engine's replay gives another figure than
+    the search (a model mismatch); 2 for bad options."""
     if args.replay:
         return _replay_file(args)
     for option, path in (("--out", args.out), ("--out-false", args.out_false)):
         if path and not Path(path).resolve().parent.is_dir():  # said now, not after the search
             raise ParameterError(option, "its folder does not exist", path)
     spec, given = spec_from_args(args)
+    progress = Progress(args.max_nodes)
     if args.method == "exhaustive":
-        res = search(spec, args.figure, args.depth, max_nodes=args.max_nodes)
+        res = search(spec, args.figure, args.depth, max_nodes=args.max_nodes, progress=progress)
     else:
-        res = beam_search(spec, args.figure, args.depth, args.width, args.restarts, args.search_seed, args.max_nodes)
+        res = beam_search(spec, args.figure, args.depth, args.width, args.restarts, args.search_seed, args.max_nodes,
+                          progress=progress)
+    progress.done(res.nodes)
     meta = _meta(args, spec, res, given)
     out: dict[str, Any] = {**res.describe(), **{key: meta[key] for key in ("algorithm", "model", "n", "k", "seed",
                                                                             "layout")}}
@@ -150,7 +176,9 @@ def run(args: argparse.Namespace) -> int:
             sweep = random_sweep(spec, args.figure, looks, args.random, target, args.search_seed,
                                  crash=args.figure in CRASH_FIGURES)
             out["random"] = dataclasses.asdict(sweep)
-        if args.out:
+        if args.out and not state.choices:
+            out["out_skipped"] = args.out
+        elif args.out:
             rp.write(args.out, state, meta)
             out["out"] = args.out
             out["lcm_command"] = rp.lcm_command(head, args.out, given)
@@ -222,14 +250,51 @@ def _plain(x: Any) -> Any:
     return str(x)
 
 
+def describe_choice(c: tuple[Any, ...] | list[Any]) -> str:
+    """One scheduler decision in words: "look 2", "move 2 (full, 2 ticks)", "round 0,1", "crash 3"."""
+    kind = c[0]
+    if kind in {"look", "crash"}:
+        return f"{kind} {c[1]}"
+    if kind == "move":
+        return f"move {c[1]} ({_how(c[2])}, {c[3]} tick{'' if c[3] == 1 else 's'})"
+    if kind == "round":
+        robots = ",".join(str(r) for r in c[1])
+        hows = [_how(f) for f in c[2]]
+        return f"round {robots}" + ("" if all(h == "full" for h in hows) else f" ({', '.join(hows)})")
+    return str(kind)
+
+
+def _how(f: float) -> str:
+    return "full" if f == FULL else "stopped at delta" if f == DELTA else f"{f:g}"
+
+
+def _realized(rk: Any) -> str:
+    if rk == 0:
+        return "realized k 0: no robot Looked between two Looks of another"
+    return f"realized k {rk}"
+
+
 def _text(out: dict[str, Any], res: SearchResult) -> str:
-    scope = "exhaustive" if res.exhaustive else "not exhaustive"
+    if res.method == "exhaustive":
+        scope = ("exhaustive: every schedule" if res.exhaustive
+                 else "exhaustive search stopped at --max-nodes: NOT every schedule")
+    else:
+        scope = f"{res.method}: a lower bound"
     lines = [f"{out['algorithm']}, {out['model'].upper()}, n = {out['n']}, k = {out['k']}, seed {out['seed']} "
-             f"({out['layout']}), depth {res.depth}: {res.method}, {scope}; {res.nodes} states, {res.pruned} met again",
-             f"worst {res.figure}: {res.worst} (replayed in the engine: {out.get('replayed')}, realized k "
-             f"{out.get('replayed_realized_k')}); false suspicions: {res.false_suspicions}"]
-    if res.figure == "latency":
-        lines.append(f"most Computes of an observer since the crash without suspecting it: {res.undetected}")
+             f"({out['layout']}), depth {res.depth}: {scope}; {res.nodes} states, {res.pruned} met again"]
+    empty = not out["worst_choices"]
+    if res.figure == "latency" and res.worst == 0:
+        lines.append(f"no crash is detected within {res.depth} decisions: no latency to report (search deeper); "
+                     f"most Computes of an observer since the crash without suspecting it: {res.undetected}")
+    elif res.figure == "reform" and res.worst == 0:
+        lines.append(f"no schedule of {res.depth} decisions keeps a robot out of formation after a crash: "
+                     f"worst reform 0")
+    else:
+        lines.append(f"worst {res.figure}: {res.worst} (replayed in the engine: {out.get('replayed')}, "
+                     f"{_realized(out.get('replayed_realized_k'))})")
+        if res.figure == "latency":
+            lines.append(f"most Computes of an observer since the crash without suspecting it: {res.undetected}")
+    lines.append(f"false suspicions: {res.false_suspicions}")
     if res.first_false_suspicion is not None:
         lines.append(f"first false suspicion (observer, its Look, suspected): "
                      f"{res.first_false_suspicion.tracker.first_false}")
@@ -238,9 +303,39 @@ def _text(out: dict[str, Any], res: SearchResult) -> str:
         lines.append(f"random sweep: {r['runs']} seeded engine runs of {r['looks']} Looks: worst {res.figure} "
                      f"{r['worst']}, {r['reached']} reached the search's worst; false suspicions "
                      f"{r['false_suspicions']}")
-    lines.append(f"worst schedule's decisions: {out['worst_choices']}")
+    if empty:
+        lines.append("worst schedule: none (no decision makes the figure worse than the start)")
+    else:
+        lines.append("worst schedule's decisions: " + "; ".join(describe_choice(c) for c in out["worst_choices"]))
     lines += [f"note: {n}" for n in res.notes]
+    if out.get("out_skipped"):
+        lines.append(f"nothing written to {out['out_skipped']}: the worst schedule is empty")
     if out.get("out"):
         lines.append(f"written to {out['out']}" + (f"; replay: {out['lcm_command']}" if out.get("lcm_command") else
                                                     f"; replay: flock-mav search --replay {out['out']}"))
     return "\n".join(lines)
+
+
+class Progress:
+    """Prints the states visited and their rate on stderr, at most once a second (after the first second)."""
+
+    def __init__(self, max_nodes: int, every_s: float = 1.0) -> None:
+        self.max_nodes, self.every_s = max_nodes, every_s
+        self.t0 = self.last = time.monotonic()
+        self.shown = False
+
+    def __call__(self, nodes: int) -> None:
+        """Called by the search every few thousand states."""
+        now = time.monotonic()
+        if now - self.last < self.every_s:
+            return
+        self.last, self.shown = now, True
+        rate = nodes / max(now - self.t0, 1e-9)
+        print(f"search: {nodes} states ({rate:.0f}/s, {now - self.t0:.0f} s; stops at --max-nodes "
+              f"{self.max_nodes})", file=sys.stderr, flush=True)
+
+    def done(self, nodes: int) -> None:
+        """The search ended: its last line, if any was shown."""
+        if self.shown:
+            now = time.monotonic()
+            print(f"search: done, {nodes} states in {now - self.t0:.0f} s", file=sys.stderr, flush=True)
