@@ -234,7 +234,7 @@ def _replay_file(args: argparse.Namespace) -> int:
         print(json.dumps(out, default=_plain))
     else:
         print(f"{head['figure']}: recorded {head['worst']}, replayed in the engine {out['replayed']} "
-              f"(false suspicions {tracker.false_suspicions}, realized k {summary['realized_k']})")
+              f"(false suspicions {tracker.false_suspicions}, {_realized(summary['realized_k'])})")
         if out["lcm_command"]:
             print(f"also: {out['lcm_command']}")
     return 0 if out["replay_matches"] else 1
