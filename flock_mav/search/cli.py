@@ -46,7 +46,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     """Options of `flock-mav search`."""
     p.epilog = ("latency and reform crash a robot: they need --n 4 or more. An exhaustive search visits a few "
                 "thousand states a second, and each decision more multiplies them: --depth 6 at n = 3-4 takes "
-                "seconds to minutes; --max-nodes stops it short (then not exhaustive); progress goes to stderr. "
+                "seconds to minutes (SSYNC latency at --n 4 --k 2 meets the default --max-nodes, about 100 s); "
+                "--max-nodes stops it short (then not exhaustive); progress goes to stderr. "
                 "Exit 0 (also when nothing moves the figure within the depth, e.g. no crash detected: said, "
                 "and --out writes nothing), 1 when the engine's replay disagrees, 2 for a bad option.")
     p.add_argument("--algorithm", default="ft", help="an algorithm (ft, fr, fr-mc, ...)")
