@@ -44,8 +44,8 @@ FRAME_OFFSET_M = 100.0
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Options of `flock-mav search`."""
-    p.epilog = ("latency and reform crash a robot: they need --n 4 or more. An exhaustive search visits a few "
-                "thousand states a second, and each decision more multiplies them: --depth 6 at n = 3-4 takes "
+    p.epilog = ("latency and reform crash a robot: they need --n 4 or more. An exhaustive search visits 800-5,000 "
+                "states a second, and each decision more multiplies them: --depth 6 at n = 3-4 takes "
                 "seconds to minutes (SSYNC latency at --n 4 --k 2 meets the default --max-nodes, about 100 s); "
                 "--max-nodes stops it short (then not exhaustive); progress goes to stderr. "
                 "Exit 0 (also when nothing moves the figure within the depth, e.g. no crash detected: said, "
@@ -326,7 +326,7 @@ class Progress:
         self.shown = False
 
     def __call__(self, nodes: int) -> None:
-        """Called by the search every few thousand states."""
+        """Called by the search every PROGRESS_EVERY states."""
         now = time.monotonic()
         if now - self.last < self.every_s:
             return
