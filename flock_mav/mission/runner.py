@@ -177,6 +177,9 @@ class RunState:
     """Simulator time when the survivors had landed."""
     statuses: list[dict[str, Any]] = field(default_factory=list)
     faults_applied: list[dict[str, Any]] = field(default_factory=list)
+    """Faults that happened by the last status the runner saw, each with when (`at_s`, `sim_t_s`)."""
+    faults_not_reached: list[dict[str, Any]] = field(default_factory=list)
+    """Faults the mission schedules that had not happened when the run ended (an interrupted run)."""
     process_exits: list[dict[str, Any]] = field(default_factory=list)
     landed: list[int] = field(default_factory=list)
     interrupted: str | None = None
@@ -219,6 +222,8 @@ class MissionRunner:
         """The run's signing key and control token (made in the run folder before anything starts)."""
         self.signals = signals
         self._stop = asyncio.Event()
+        self._by_sim: list[tuple[Fault, float]] = []  # simulator-timed faults not yet reached, with their sim time
+        self._done_faults: set[int] = set()  # id() of the mission's faults that were applied
         self._t: float | None = None
         """Mission time of the latest status (None before the handover)."""
 
@@ -349,11 +354,29 @@ class MissionRunner:
                     await self._ask("agent_fault", vehicle=i, kind="memory_corruption", variant=int(f.case or 0),
                                     start_s=at, end_s=t0 + float(f.end_s or f.at_s), seed=self.m.schedule.seed + i,
                                     at_s=at)
-            self.state.faults_applied.append({
-                "kind": f.kind, "vehicle": f.vehicle, "at_s": f.at_s, "sim_t_s": at,
-                **({"vehicle_name": vehicle_name(int(f.vehicle))} if isinstance(f.vehicle, int) else {}),
-                "by": "simulator" if f not in mine else "runner"})
+            self._by_sim.append((f, at))
         return mine
+
+    def _fault_record(self, f: Fault, sim_t_s: float | None, by: str) -> dict[str, Any]:
+        """A fault as summary.json lists it (mission time `at_s`, its simulator time `sim_t_s`)."""
+        return {"kind": f.kind, "vehicle": f.vehicle, "at_s": f.at_s, "sim_t_s": sim_t_s,
+                **({"vehicle_name": vehicle_name(int(f.vehicle))} if isinstance(f.vehicle, int) else {}),
+                **({"end_s": f.end_s} if f.end_s is not None else {}), "by": by}
+
+    def _note_sim_faults(self, t: float) -> None:
+        """Move the simulator-timed faults whose time mission t has reached to `faults_applied`."""
+        while self._by_sim and self._by_sim[0][0].at_s <= t:
+            f, at = self._by_sim.pop(0)
+            self.state.faults_applied.append(self._fault_record(f, at, "simulator"))
+            self._done_faults.add(id(f))
+
+    def _note_unreached_faults(self) -> None:
+        """Every fault of the mission not applied when the run ended goes to `faults_not_reached`."""
+        t0 = self.state.handover_t_s
+        self.state.faults_not_reached = [
+            self._fault_record(f, None if t0 is None else t0 + f.at_s,
+                               "runner" if f.vehicle == "leader" or f.kind == "agent_kill" else "simulator")
+            for f in self.m.faults if id(f) not in self._done_faults]
 
     def _leader(self, status: dict[str, Any]) -> int | None:
         """Whom the live agents believe to lead (most votes); without beliefs, the thesis's rule on
@@ -372,11 +395,12 @@ class MissionRunner:
             await self._ask("crash", vehicle=target)
         elif f.kind == "agent_kill":
             self.sup.kill(self.agents[target])  # an unexpected death: reported by the next poll
-        for rec in self.state.faults_applied:
-            if rec["kind"] == f.kind and rec["at_s"] == f.at_s and rec["vehicle"] == f.vehicle:
-                rec["resolved_vehicle"] = target
-                rec["vehicle_name"] = vehicle_name(target)
-                rec["applied_sim_t_s"] = status["t_s"]  # sim time; its mission time is at_s
+        rec = self._fault_record(f, self.state.handover_t_s + f.at_s if self.state.handover_t_s is not None
+                                 else None, "runner")
+        rec |= {"resolved_vehicle": target, "vehicle_name": vehicle_name(target),
+                "applied_sim_t_s": status["t_s"]}  # sim time of the poll that applied it; its mission time is at_s
+        self.state.faults_applied.append(rec)
+        self._done_faults.add(id(f))
 
     # -- the flight --------------------------------------------------------------------------------
     async def fly(self) -> RunState:
@@ -411,10 +435,12 @@ class MissionRunner:
             self.progress(f"handover to the agents at sim t={t0:.1f} s = mission t=0 (every time below is mission "
                           f"time unless it says sim t); mission runs {self.m.duration_s:g} s")
             pending = sorted(await self._schedule_faults(t0), key=lambda f: f.at_s)
+            self._by_sim.sort(key=lambda fa: fa[0].at_s)
             next_line = 0.0
             while True:
                 status = await self._ask("status")
                 t = self._t = float(status["t_s"]) - t0
+                self._note_sim_faults(t)
                 while pending and pending[0].at_s <= t:
                     await self._apply_runner_fault(pending.pop(0), status)
                 self._note_exits(t)
@@ -436,6 +462,7 @@ class MissionRunner:
                     raise Interrupted(f"interrupted by {signals.first}")
             status = await self._ask("status")
             self._t = float(status["t_s"]) - t0
+            self._note_sim_faults(self._t)
             self._note_exits(self._t)
             survivors = [v["index"] for v in status["vehicles"] if not v["crashed"]]
             self.progress(f"mission over: landing {len(survivors)} vehicles ...")
@@ -447,6 +474,7 @@ class MissionRunner:
             self.state.error = await self._cause(exc)
         finally:
             await self._shutdown(gcs)
+            self._note_unreached_faults()
             signals.unwatch(loop)
             self.state.interrupted = signals.first
             self.state.signals = list(signals.names)
