@@ -35,7 +35,7 @@ def test_times_are_mission_times_and_vehicles_are_named_by_sysid(tmp_path):
     assert "formed_note" not in form
     crash = form["reform_after_crash"][0]
     assert crash["vehicle"] == "sysid 5 (index 4)" and crash["crash_at_mission_s"] == pytest.approx(40.0)
-    det = checks["detection_within_bound"]["value"][0]
+    det = next(r for r in checks["detection_within_bound"]["value"] if isinstance(r, dict))
     assert det["vehicle"] == "sysid 5 (index 4)" and det["crash_at_mission_s"] == pytest.approx(40.0)
 
 

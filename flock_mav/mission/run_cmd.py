@@ -126,13 +126,14 @@ def evaluate(m: Mission, state: RunState, reviewed: Any | None) -> dict[str, dic
     detection = met.get("detection") or {}
     if c.detection_within_bound:
         per = detection.get("per_crash") or []
-        ok = bool(detection.get("all_within_bound")) and len(per) == len(
-            [f for f in m.faults if f.kind == "crash"]) and all(p["all_correct_detect_after"] is not None for p in per)
-        checks["detection_within_bound"] = {"ok": ok, "value": [
+        rows: list[Any] = [
             {"vehicle": vehicle_name(int(p["robot"])), "robot": p["robot"],
              "crash_at_mission_s": None if p.get("t_crash") is None else round(float(p["t_crash"]) - t0, 2),
              "all_detect_after_s": p["all_correct_detect_after"],
-             "worst_activations": p["worst_activations"]} for p in per] or "no crash observed"}
+             "worst_activations": p["worst_activations"]} for p in per]
+        ok_, reason = _detection_verdict(m, state, detection, per)
+        checks["detection_within_bound"] = {"ok": ok_, "value": ([reason] if reason else []) + rows
+                                            or "no crash observed"}
     if c.no_false_suspicions:
         n = detection.get("mistakes_total")
         checks["no_false_suspicions"] = {"ok": n == 0, "value": n}
@@ -143,8 +144,60 @@ def evaluate(m: Mission, state: RunState, reviewed: Any | None) -> dict[str, dic
         agree = (detection.get("agreement") or {})
         exact = agree.get("accurate_from") if isinstance(agree, dict) else None
         at = None if exact is None else exact - t0
-        checks["stabilized"] = {"ok": at is not None and at <= c.stabilized_by_s, "value": at}
+        unjudged = _stabilized_unjudged(m, state, at)
+        checks["stabilized"] = ({"ok": None, "value": unjudged} if unjudged
+                                else {"ok": at is not None and at <= c.stabilized_by_s, "value": at})
     return checks
+
+
+NOT_JUDGED = "not judged: "
+"""How a criterion's figure starts when the run ended before the event it judges (its "ok" is None)."""
+
+
+def _ended_text(state: RunState) -> str:
+    """When the run ended, in mission time, for the reasons a criterion gives."""
+    t = state.ended_mission_t_s
+    return "before the run ended" + ("" if t is None else f" (at mission t = {t:g} s)")
+
+
+def _detection_verdict(m: Mission, state: RunState, detection: dict[str, Any],
+                       per: list[dict[str, Any]]) -> tuple[bool | None, str | None]:
+    """detection_within_bound: pass, fail with its reason, or not judged (None) when crashes the
+    mission schedules had not happened when an interrupted run ended and those that did were in bound."""
+    n_crash = len([f for f in m.faults if f.kind == "crash"])
+    missed = len([r for r in state.faults_not_reached if r["kind"] == "crash"])
+    undetected = [vehicle_name(int(p["robot"])) for p in per if p["all_correct_detect_after"] is None]
+    bound = detection.get("bound_activations")
+    if detection.get("all_within_bound") is False:
+        return False, ("a crash was detected beyond the bound" + ("" if bound is None else f" of {bound} activations")
+                       + ("" if not undetected else f" or not by every live agent ({', '.join(undetected)})"))
+    if undetected:
+        return False, f"not detected by every live agent: the crash of {', '.join(undetected)}"
+    if missed:
+        return None, (f"{NOT_JUDGED}{n_crash - missed} of {n_crash} crashes happened {_ended_text(state)}"
+                      + ("; those were detected within the bound" if per else ""))
+    if detection.get("all_within_bound") is None:
+        return False, "no bound to judge by (the schedule gives no activation bound)"
+    if len(per) != n_crash:
+        return False, f"review saw {len(per)} of the {n_crash} crashes the mission schedules"
+    return True, None
+
+
+def _stabilized_unjudged(m: Mission, state: RunState, at: float | None) -> str | None:
+    """Why `stabilized` cannot be judged (None: it can): the run ended before the corruption window
+    closed, or before `stabilized_by_s` without having stabilized."""
+    ended = state.ended_mission_t_s
+    if state.interrupted is None and state.error is None or ended is None:
+        return None
+    for f in m.faults:
+        if f.kind == "corrupt" and ended < float(f.end_s or f.at_s):
+            started = "started" if ended < f.at_s else "closed"
+            return (f"{NOT_JUDGED}the corruption window (mission t = {f.at_s:g}-{float(f.end_s or f.at_s):g} s) "
+                    f"had not {started} {_ended_text(state)}")
+    by = m.criteria.stabilized_by_s
+    if at is None and by is not None and ended < by:
+        return f"{NOT_JUDGED}not stabilized yet {_ended_text(state)}, before the bound of {by:g} s"
+    return None
 
 
 def _criteria_names(m: Mission) -> list[str]:
@@ -230,7 +283,7 @@ def summary_document(m: Mission, state: RunState, reviewed: Any | None = None) -
     checks = evaluate(m, state, reviewed)
     doc = {
         "mission": m.name,
-        "ok": all(c["ok"] for c in checks.values()),
+        "ok": all(c["ok"] is True for c in checks.values()),
         "criteria": checks,
         "figures": figures(m, state, reviewed),
         **{k: v for k, v in dataclasses.asdict(state).items() if k not in ("statuses", "out_dir")},

@@ -33,7 +33,7 @@ from flock_mav.mission.processes import Child, Supervisor
 from flock_mav.mission.security import CONTROL_TOKEN_FILE, SIGNING_KEY_FILE, RunSecrets, make_secrets
 from flock_mav.mission.spec import Fault, Mission, agent_look_intervals_s, load_mission, with_overrides
 from flock_mav.mission.world import obstacles_latlon, path_latlon, world_document, write_toml
-from flock_mav.protocol.identity import sysid
+from flock_mav.protocol.identity import vehicle_name
 from flock_mav.schedule.rate_bound import CLOCK_TOLERANCE_S
 from flock_mav.signals import StopSignals
 from sim_vehicle.config import SimConfig
@@ -182,6 +182,8 @@ class RunState:
     """Faults the mission schedules that had not happened when the run ended (an interrupted run)."""
     process_exits: list[dict[str, Any]] = field(default_factory=list)
     landed: list[int] = field(default_factory=list)
+    ended_mission_t_s: float | None = None
+    """Mission time of the last status the runner saw (None: the run ended before the handover)."""
     interrupted: str | None = None
     signals: list[str] = field(default_factory=list)
     """Every stop signal, in order, until the summary was written (the first one is `interrupted`)."""
@@ -475,6 +477,7 @@ class MissionRunner:
         finally:
             await self._shutdown(gcs)
             self._note_unreached_faults()
+            self.state.ended_mission_t_s = None if self._t is None else round(self._t, 2)
             signals.unwatch(loop)
             self.state.interrupted = signals.first
             self.state.signals = list(signals.names)
@@ -565,12 +568,6 @@ def _compact(status: dict[str, Any]) -> dict[str, Any]:
     out["vehicles"] = [{k: v[k] for k in ("index", "crashed", "north_m", "east_m", "alt_m", "mode", "armed")}
                        for v in status["vehicles"]]
     return out
-
-
-def vehicle_name(index: int) -> str:
-    """A vehicle as users see it: its MAVLink system id first (what MAVProxy, QGroundControl and MAVSDK
-    show), then the 0-based index mission files use."""
-    return f"sysid {sysid(index)} (index {index})"
 
 
 def vehicle_list(indexes: list[int]) -> str:

@@ -22,6 +22,12 @@ def sysid(index: int) -> int:
     return index % UNIQUE_SYSIDS + 1
 
 
+def vehicle_name(index: int) -> str:
+    """A vehicle as users see it: its MAVLink system id first (what MAVProxy, QGroundControl and MAVSDK
+    show), then the 0-based index mission files use."""
+    return f"sysid {sysid(index)} (index {index})"
+
+
 def truth_compid(index: int) -> int:
     """Component id vehicle `index`'s records carry in the world's ground-truth tlog."""
     return AUTOPILOT_COMPID + index // UNIQUE_SYSIDS

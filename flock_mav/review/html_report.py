@@ -37,6 +37,7 @@ h3 { font-size: 0.95em; margin: 0.2em 0 0.3em 0; color: #3b4656; }
 .sub { color: #4a5566; margin: 0.35em 0 0.5em 0; font-size: 0.92em; }
 .criteria { display: grid; grid-template-columns: max-content max-content 1fr; gap: 2px 12px; font-size: 0.88em; }
 .criteria .ok { color: #1f9d55; font-weight: 600; } .criteria .no { color: #d0342c; font-weight: 600; }
+.criteria .nj { color: #8a94a3; font-weight: 600; }
 .criteria .v { color: #3b4656; }
 .notes { color: #a3350f; font-size: 0.88em; margin: 0.4em 0 0 0; }
 .plots { display: grid; grid-template-columns: 1fr 1fr; gap: 12px; align-items: start; }
@@ -146,7 +147,8 @@ def verdict_block(v: Verdict) -> str:
     if v.criteria:
         out.append("<div class='criteria'>")
         for c in v.criteria:
-            mark = "<span class='ok'>&#10003; pass</span>" if c.ok else "<span class='no'>&#10007; FAIL</span>"
+            mark = ("<span class='nj'>&#8211; not judged</span>" if c.ok is None
+                    else "<span class='ok'>&#10003; pass</span>" if c.ok else "<span class='no'>&#10007; FAIL</span>")
             out.append(f"<div data-criterion='{_esc(c.name)}' data-ok='{_esc(c.ok)}'>{mark}</div>"
                        f"<div>{_esc(c.name.replace('_', ' '))}</div><div class='v'>{_esc(c.value)}</div>")
         out.append("</div>")

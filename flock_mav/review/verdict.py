@@ -19,7 +19,8 @@ class Criterion:
     """One mission criterion as summary.json judged it."""
 
     name: str
-    ok: bool
+    ok: bool | None
+    """None: not judged (the run ended before the event it judges; `value` says why)."""
     value: str
 
 
@@ -105,7 +106,7 @@ def verdict(record: RunRecord) -> Verdict:
     name, sub = run_name(record), _subtitle(record)
     if not isinstance(criteria, dict):
         return Verdict(name, None, sub)
-    rows = [Criterion(str(k), bool(c.get("ok")), value_text(c.get("value")))
+    rows = [Criterion(str(k), None if c.get("ok") is None else bool(c.get("ok")), value_text(c.get("value")))
             for k, c in criteria.items() if isinstance(c, dict)]
     notes = []
     if summary.get("interrupted"):
@@ -117,4 +118,4 @@ def verdict(record: RunRecord) -> Verdict:
         notes.append(f"{e.get('process')} exited with code {e.get('returncode')}"
                      + ("" if when is None else f" at mission t = {when} s"))
     ok = summary.get("ok")
-    return Verdict(name, bool(ok) if ok is not None else all(c.ok for c in rows), sub, rows, notes)
+    return Verdict(name, bool(ok) if ok is not None else all(c.ok is True for c in rows), sub, rows, notes)
