@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from flock_mav.protocol.identity import vehicle_name
 from flock_mav.review.record import RunRecord
 
 
@@ -94,7 +95,8 @@ def _subtitle(record: RunRecord) -> str:
         su = " s" if record.time_unit == "s" else ""
         t0 = record.handover_t if record.handover_t is not None and record.time_unit == "s" else None
         base = "mission t = " if t0 is not None else ""  # mission time, 0 at the handover, as the summary says
-        parts.append("crashes: " + ", ".join(f"{record.label(c.robot)} at {base}{c.t - (t0 or 0.0):.4g}{su}"
+        who = vehicle_name if record.time_unit == "s" else record.label  # MAVLink vehicles as the CLI names them
+        parts.append("crashes: " + ", ".join(f"{who(c.robot)} at {base}{c.t - (t0 or 0.0):.4g}{su}"
                                              for c in record.crashes))
     return " · ".join(parts)
 
