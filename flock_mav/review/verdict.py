@@ -7,6 +7,7 @@ their figures); a loose log or an engine trace has no criteria, and says so inst
 from __future__ import annotations
 
 import os
+import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -72,10 +73,18 @@ def _field_text(key: str, v: Any) -> str:
 
 
 def run_name(record: RunRecord) -> str:
-    """The run's name: the mission's (summary.json), else the folder or file the logs share."""
+    """The run's name: the mission's (summary.json, else the run folder's mission file: a killed run
+    has no summary), else the folder or file the logs share."""
     summary = (record.summary or {}).get("run_summary") or {}
     if isinstance(summary.get("mission"), str):
         return summary["mission"]
+    if record.mission_text:
+        try:
+            name = tomllib.loads(record.mission_text).get("name")
+        except tomllib.TOMLDecodeError:
+            name = None
+        if isinstance(name, str) and name:
+            return name
     if not record.paths:
         return "run"
     if len(record.paths) == 1:
