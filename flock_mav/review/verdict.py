@@ -7,10 +7,12 @@ their figures); a loose log or an engine trace has no criteria, and says so inst
 from __future__ import annotations
 
 import os
+import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from flock_mav.protocol.identity import vehicle_name
 from flock_mav.review.record import RunRecord
 
 
@@ -19,7 +21,8 @@ class Criterion:
     """One mission criterion as summary.json judged it."""
 
     name: str
-    ok: bool
+    ok: bool | None
+    """None: not judged (the run ended before the event it judges; `value` says why)."""
     value: str
 
 
@@ -70,10 +73,18 @@ def _field_text(key: str, v: Any) -> str:
 
 
 def run_name(record: RunRecord) -> str:
-    """The run's name: the mission's (summary.json), else the folder or file the logs share."""
+    """The run's name: the mission's (summary.json, else the run folder's mission file: a killed run
+    has no summary), else the folder or file the logs share."""
     summary = (record.summary or {}).get("run_summary") or {}
     if isinstance(summary.get("mission"), str):
         return summary["mission"]
+    if record.mission_text:
+        try:
+            name = tomllib.loads(record.mission_text).get("name")
+        except tomllib.TOMLDecodeError:
+            name = None
+        if isinstance(name, str) and name:
+            return name
     if not record.paths:
         return "run"
     if len(record.paths) == 1:
@@ -93,7 +104,8 @@ def _subtitle(record: RunRecord) -> str:
         su = " s" if record.time_unit == "s" else ""
         t0 = record.handover_t if record.handover_t is not None and record.time_unit == "s" else None
         base = "mission t = " if t0 is not None else ""  # mission time, 0 at the handover, as the summary says
-        parts.append("crashes: " + ", ".join(f"{record.label(c.robot)} at {base}{c.t - (t0 or 0.0):.4g}{su}"
+        who = vehicle_name if record.time_unit == "s" else record.label  # MAVLink vehicles as the CLI names them
+        parts.append("crashes: " + ", ".join(f"{who(c.robot)} at {base}{c.t - (t0 or 0.0):.4g}{su}"
                                              for c in record.crashes))
     return " · ".join(parts)
 
@@ -105,7 +117,7 @@ def verdict(record: RunRecord) -> Verdict:
     name, sub = run_name(record), _subtitle(record)
     if not isinstance(criteria, dict):
         return Verdict(name, None, sub)
-    rows = [Criterion(str(k), bool(c.get("ok")), value_text(c.get("value")))
+    rows = [Criterion(str(k), None if c.get("ok") is None else bool(c.get("ok")), value_text(c.get("value")))
             for k, c in criteria.items() if isinstance(c, dict)]
     notes = []
     if summary.get("interrupted"):
@@ -117,4 +129,4 @@ def verdict(record: RunRecord) -> Verdict:
         notes.append(f"{e.get('process')} exited with code {e.get('returncode')}"
                      + ("" if when is None else f" at mission t = {when} s"))
     ok = summary.get("ok")
-    return Verdict(name, bool(ok) if ok is not None else all(c.ok for c in rows), sub, rows, notes)
+    return Verdict(name, bool(ok) if ok is not None else all(c.ok is True for c in rows), sub, rows, notes)
