@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import functools
 import importlib
 import sys
 from collections.abc import Sequence
+from typing import Any, TextIO
 
 from flock_mav import __version__
 from flock_mav.errors import FlockMavError
@@ -59,6 +61,29 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     return parser
 
 
+@functools.cache
+def _guarded_stream_class() -> type:
+    """StatusStream (the sweeps' rule, imported here so that --help stays instant) that also passes
+    fileno, encoding, buffer ... through to the real stream."""
+    from flock_mav.sweep.progress import StatusStream
+
+    class GuardedStream(StatusStream):
+        def __getattr__(self, name: str) -> Any:
+            return getattr(self.stream, name)
+
+    return GuardedStream
+
+
+def guard_output() -> None:
+    """The one place for the rule "stdout (or stderr) went away" (`| head`, `| tee` then Ctrl-C): from the
+    first failed write on, output goes nowhere and the command goes on to its normal end and exit code."""
+    cls = _guarded_stream_class()
+    for name in ("stdout", "stderr"):
+        stream: TextIO | None = getattr(sys, name)
+        if stream is not None and not isinstance(stream, cls):
+            setattr(sys, name, cls(stream))
+
+
 ORPHANED_RUN_GRACE_S = 120.0
 """How long `flock-mav run` whose parent died may take to review its flight and write its summary."""
 
@@ -74,6 +99,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:  # building the parser imports the subcommand's module (seconds): a Ctrl-C there is one line too
         # no command (--help, --version, a typo): import no subcommand's module, so the answer is instant
         args = build_parser(command if command in _COMMANDS else "").parse_args(argv)
+        guard_output()
         return int(args._run(args) or 0)
     except FlockMavError as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)

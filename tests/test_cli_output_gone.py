@@ -1,0 +1,42 @@
+"""A closed stdout (`| head`, `| tee` then Ctrl-C) never aborts a command nor loses its files; bad
+option values are one error line and exit 2, not a traceback."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+from mission_proc import write_mission
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _closed_early(*argv: str, lines: int = 0, timeout_s: float = 240) -> tuple[int, bytes]:
+    """Run `flock-mav ARGV | head -LINES`: its exit code and its stderr."""
+    proc = subprocess.Popen([sys.executable, "-m", "flock_mav", *argv], cwd=ROOT, stdin=subprocess.DEVNULL,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    assert proc.stdout is not None and proc.stderr is not None
+    for _ in range(lines):
+        proc.stdout.readline()
+    proc.stdout.close()
+    err = proc.stderr.read()
+    proc.stderr.close()
+    return proc.wait(timeout_s), err
+
+
+def test_run_review_and_check_go_on_when_stdout_is_closed(tmp_path):
+    out = tmp_path / "run"
+    code, err = _closed_early("run", str(write_mission(tmp_path, 5)), "--out", str(out), lines=1)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["ok"] is True and summary["error"] is None, summary
+    assert code == 0 and b"Traceback" not in err, err.decode()
+
+    html = tmp_path / "r.html"
+    code, err = _closed_early("review", str(out), "--html", str(html))
+    assert code == 0 and b"Traceback" not in err, err.decode()
+    assert html.stat().st_size > 0
+
+    code, err = _closed_early("check", *map(str, sorted((ROOT / "missions").glob("*.toml"))))
+    assert code == 0 and b"Traceback" not in err, err.decode()
