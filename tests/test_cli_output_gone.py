@@ -40,3 +40,27 @@ def test_run_review_and_check_go_on_when_stdout_is_closed(tmp_path):
 
     code, err = _closed_early("check", *map(str, sorted((ROOT / "missions").glob("*.toml"))))
     assert code == 0 and b"Traceback" not in err, err.decode()
+
+
+def _error_line(capsys, *argv: str) -> str:
+    from flock_mav.cli import main
+
+    assert main(list(argv)) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1, err
+    return err
+
+
+def test_unreadable_replay_unmakeable_out_and_bad_connect_are_one_error_line(tmp_path, capsys):
+    assert "--replay: cannot read" in _error_line(capsys, "lcm", "--replay", str(tmp_path / "missing.jsonl"))
+    junk = tmp_path / "junk.jsonl"
+    junk.write_text("not json\n")
+    assert "--replay: " in _error_line(capsys, "lcm", "--replay", str(junk))
+    out = tmp_path / "a-file"
+    out.write_text("")
+    assert "--out: cannot create" in _error_line(capsys, "run", str(ROOT / "missions/free-running.toml"), "--out",
+                                                 str(out / "run"))
+    agent = ("--algorithm", "move-right", "--altitude", "5", "--duration", "0.1")
+    assert "--connect: " in _error_line(capsys, "agent", "--connect", "bogus:xx", *agent)
+    assert "--swarm: " in _error_line(capsys, "agent", "--connect", "udpout:127.0.0.1:9", "--perception", "telemetry",
+                                      "--swarm", "udpin:0.0.0.0:x", *agent)

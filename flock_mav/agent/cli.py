@@ -125,6 +125,21 @@ def build_core(args: argparse.Namespace) -> AgentCore:
     return AgentCore(alg, params, config)
 
 
+def check_connection(option: str, text: str) -> None:
+    """A connection string pymavlink would choke on (`bogus:xx`) is one ParameterError naming `option`:
+    udpout/udpin go through parse_address; another with a colon must end in a port number."""
+    from flock_mav.agent.companion_link import SCHEMES, parse_address
+
+    if text.partition(":")[0] in SCHEMES:
+        parse_address(text, option)
+        return
+    _, colon, port = text.rpartition(":")
+    if colon and not (port.isdigit() and 0 < int(port) < 65536):
+        ours = ", ".join(f"{s}:HOST:PORT" for s in SCHEMES)
+        raise ParameterError(option, f"use {ours}, or a pymavlink connection such as tcp:HOST:PORT "
+                             "(a port within 1..65535) or a serial device", text)
+
+
 def _look_interval(text: str) -> tuple[float, float, float] | None:
     """--look-interval T_MIN,T_MAX,TOLERANCE, checked as the monitor checks it."""
     if not text:
@@ -162,6 +177,9 @@ def run(args: argparse.Namespace) -> int:
     from flock_mav.agent.shell import AgentProcess, status_line, write_line
     from flock_mav.protocol.link_security import read_key
 
+    check_connection("--connect", args.connect)
+    if args.swarm:
+        check_connection("--swarm", args.swarm)
     core = build_core(args)
     key = read_key(args.signing_key) if args.signing_key else None
     agent = AgentProcess(core, args.connect, args.log, swarm=args.swarm, signing_key=key)

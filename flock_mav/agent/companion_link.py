@@ -31,12 +31,13 @@ MAX_BATCH_BYTES = 1400
 """A batch of frames (`batch`) leaves in datagrams of at most this much (one Ethernet MTU, less headers)."""
 
 
-def parse_address(connect: str) -> tuple[str, str, int]:
-    """(scheme, host, port) of `udpout:HOST:PORT` or `udpin:HOST:PORT`; ParameterError otherwise."""
+def parse_address(connect: str, option: str = "--connect") -> tuple[str, str, int]:
+    """(scheme, host, port) of `udpout:HOST:PORT` or `udpin:HOST:PORT`; ParameterError (naming `option`)
+    otherwise."""
     scheme, _, rest = connect.partition(":")
     host, _, port = rest.rpartition(":")
     if scheme not in SCHEMES or not host or not port.isdigit() or not 0 <= int(port) < 65536:
-        raise ParameterError("--connect", "with this link use udpout:HOST:PORT or udpin:HOST:PORT", connect)
+        raise ParameterError(option, "with this link use udpout:HOST:PORT or udpin:HOST:PORT", connect)
     return scheme, host, int(port)
 
 

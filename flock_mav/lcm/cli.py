@@ -74,7 +74,7 @@ def config_from_args(args: argparse.Namespace) -> EngineConfig:
     told = {key: getattr(args, key) for key in ("k", "model") if hasattr(params, key) and key not in kv}
     if told:
         params = type(params)(**{**_fields(params), **told})
-    schedule = tuple(load_schedule(args.replay)) if args.replay else None
+    schedule = tuple(load_schedule(args.replay, "--replay")) if args.replay else None
     return EngineConfig(
         algorithm=args.algorithm, params=params, n=args.n, model=args.model, k=args.k, seed=args.seed,
         activations=args.steps, adversary=args.adversary, schedule=schedule, layout=args.layout,

@@ -40,11 +40,21 @@ class ReplayScheduler:
         return None
 
 
-def load_schedule(path: str | Path) -> list[ScheduleEvent]:
+def load_schedule(path: str | Path, option: str = "schedule") -> list[ScheduleEvent]:
     """Read a schedule: JSON Lines of decisions ({"t", "kind", "robot", ...}), or an engine trace,
-    whose `look` and `move_start` events are the decisions that produced it."""
+    whose `look` and `move_start` events are the decisions that produced it. A file that cannot be
+    read or parsed is a ParameterError naming `option` (the CLI's one error line, exit 2)."""
+    try:
+        return _parse_schedule(Path(path).read_text())
+    except OSError as exc:
+        raise ParameterError(option, f"cannot read {path}: {exc.strerror or exc}") from None
+    except (ValueError, KeyError, TypeError, AttributeError) as exc:
+        raise ParameterError(option, f"{path} is not a schedule or trace file ({type(exc).__name__}: {exc})") from None
+
+
+def _parse_schedule(text: str) -> list[ScheduleEvent]:
     out: list[ScheduleEvent] = []
-    for line in Path(path).read_text().splitlines():
+    for line in text.splitlines():
         if not line.strip():
             continue
         d = json.loads(line)
