@@ -1,4 +1,5 @@
-"""The README's command lines use only options their command has (a new user copies them)."""
+"""The README's command lines use only options their command has (a new user copies them), and it says
+what pymavlink's tools need besides `flock-mav dialect --install`."""
 
 from __future__ import annotations
 
@@ -27,3 +28,11 @@ def test_readme_command_lines_use_only_their_commands_options():
                   if o not in known]
     assert not wrong, wrong
 
+
+def test_readme_says_pymavlink_tools_need_the_dialect_named():
+    from flock_mav.dialect_cmd import DIALECT_NAME
+
+    text = " ".join(README.read_text().split())
+    at = text.index("after `flock-mav dialect --install`")
+    said = text[at:at + 300]
+    assert f"--dialect {DIALECT_NAME}" in said and f"MAVLINK_DIALECT={DIALECT_NAME}" in said, said
