@@ -64,3 +64,16 @@ def test_unreadable_replay_unmakeable_out_and_bad_connect_are_one_error_line(tmp
     assert "--connect: " in _error_line(capsys, "agent", "--connect", "bogus:xx", *agent)
     assert "--swarm: " in _error_line(capsys, "agent", "--connect", "udpout:127.0.0.1:9", "--perception", "telemetry",
                                       "--swarm", "udpin:0.0.0.0:x", *agent)
+
+
+def test_gcs_needs_its_udp_scheme_and_errors_quote_the_value_as_typed(capsys):
+    import pytest
+
+    from flock_mav.cli import main
+
+    for typed in ("127.0.0.1:14550", "udp:127.0.0.1:99999"):
+        with pytest.raises(SystemExit) as stop:
+            main(["run", str(ROOT / "missions/free-running.toml"), "--gcs", typed])
+        assert stop.value.code == 2
+        err = capsys.readouterr().err
+        assert "argument --gcs: expected udp:HOST:PORT" in err and f"got {typed!r}" in err, err

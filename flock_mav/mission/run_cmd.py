@@ -32,12 +32,16 @@ NOT_FLOWN = "nothing flew"
 
 
 def _gcs_address(text: str) -> tuple[str, int]:
-    from sim_vehicle.gcs_out import parse_out
+    """--gcs udp:HOST:PORT as (HOST, PORT); the scheme is required here (the help and the docs give it),
+    and an error quotes the value as typed."""
+    from sim_vehicle.gcs_out import SCHEMES, parse_out
 
+    if text.partition(":")[0] not in SCHEMES or text.count(":") < 2:
+        raise argparse.ArgumentTypeError(f"expected udp:HOST:PORT, got {text!r}")
     try:
         return parse_out(text)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected udp:HOST:PORT (a port within 1..65535), got {text!r}") from None
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
