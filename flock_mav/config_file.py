@@ -76,11 +76,18 @@ class TableReader:
     def fail(self, key: str, rule: str) -> FileFieldError:
         return self.error(self.file, self._name(key), rule)
 
+    def _typo_of(self, key: str) -> FileFieldError | None:
+        """A missing required field spelt wrong (`duraton_s`) is that unknown field, as other typos are."""
+        import difflib
+
+        close = difflib.get_close_matches(key, [k for k in self.table if k not in self.used], n=1, cutoff=0.8)
+        return self.fail(close[0], f"unknown field (did you mean {key}?)") if close else None
+
     def get(self, key: str, kind: type | tuple[type, ...], default: Any = ..., rule: str | None = None) -> Any:
         self.used.add(key)
         if key not in self.table:
             if default is ...:
-                raise self.fail(key, "is required")
+                raise self._typo_of(key) or self.fail(key, "is required")
             return default
         value = self.table[key]
         kinds = kind if isinstance(kind, tuple) else (kind,)

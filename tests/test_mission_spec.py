@@ -88,6 +88,8 @@ def test_a_valid_mission_loads(tmp_path):
         ("formation_by_s = 50", "", "criteria.formation_by_s", "go together"),
         ("duration_s = 60", "duration_s = 60\nspeed = 3", "speed", "unknown field"),
         ("duration_s = 60", 'duration_s = "long"', "duration_s", "must be float"),
+        ("duration_s = 60", "duraton_s = 60", "duraton_s", "unknown field (did you mean duration_s?)"),
+        ("duration_s = 60", "", "duration_s", "is required"),
     ],
 )
 def test_each_rule_names_file_field_and_rule(tmp_path, old, new, field, rule):
