@@ -77,3 +77,16 @@ def test_gcs_needs_its_udp_scheme_and_errors_quote_the_value_as_typed(capsys):
         assert stop.value.code == 2
         err = capsys.readouterr().err
         assert "argument --gcs: expected udp:HOST:PORT" in err and f"got {typed!r}" in err, err
+
+
+def test_an_agent_with_no_vehicle_says_what_it_waits_for():
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    p = subprocess.run([sys.executable, "-m", "flock_mav", "agent", "--connect", f"udpin:127.0.0.1:{port}",
+                        "--algorithm", "move-right", "--altitude", "5", "--duration", "0.5"], check=False, cwd=ROOT,
+                       capture_output=True, text=True, timeout=60, stdin=subprocess.DEVNULL)
+    assert p.returncode == 0, p.stderr
+    assert p.stderr.splitlines()[0].startswith(f"flock-mav agent: on udpin:127.0.0.1:{port}, waiting for"), p.stderr

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 from typing import TYPE_CHECKING
 
 from flock_mav import algorithms
@@ -183,6 +184,9 @@ def run(args: argparse.Namespace) -> int:
     core = build_core(args)
     key = read_key(args.signing_key) if args.signing_key else None
     agent = AgentProcess(core, args.connect, args.log, swarm=args.swarm, signing_key=key)
+    # no vehicle may ever answer: say at once what it waits for, not only at the end
+    print(f"flock-mav agent: on {args.connect}, waiting for the vehicle's heartbeat (SIGTERM or Ctrl-C stops it)",
+          file=sys.stderr, flush=True)
     if args.profile:
         import cProfile
 
