@@ -25,14 +25,15 @@ SCHEMES = ("udp", "udpout")
 
 def parse_out(text: str) -> Address:
     """`udp:HOST:PORT` (or `HOST:PORT`) -> (HOST, PORT); ValueError naming what is wrong."""
+    typed, address = text, text
     if text.count(":") >= 2:
-        scheme, _, text = text.partition(":")
+        scheme, _, address = text.partition(":")
         if scheme not in SCHEMES:
             raise ValueError(f"only udp:HOST:PORT is supported (a UDP station such as QGroundControl or "
-                             f"`mavproxy.py --master udpin:0.0.0.0:PORT`), got {scheme}:{text}")
-    host, sep, port = text.rpartition(":")
+                             f"`mavproxy.py --master udpin:0.0.0.0:PORT`), got {typed!r}")
+    host, sep, port = address.rpartition(":")
     if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
-        raise ValueError(f"expected udp:HOST:PORT, got {text!r}")
+        raise ValueError(f"expected udp:HOST:PORT (a port within 1..65535), got {typed!r}")
     return host, int(port)
 
 

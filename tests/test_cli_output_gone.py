@@ -66,17 +66,22 @@ def test_unreadable_replay_unmakeable_out_and_bad_connect_are_one_error_line(tmp
                                       "--swarm", "udpin:0.0.0.0:x", *agent)
 
 
-def test_gcs_needs_its_udp_scheme_and_errors_quote_the_value_as_typed(capsys):
+def test_gcs_errors_quote_the_value_as_typed_and_host_port_means_udp(capsys):
     import pytest
 
     from flock_mav.cli import main
+    from flock_mav.mission.run_cmd import _gcs_address
 
-    for typed in ("127.0.0.1:14550", "udp:127.0.0.1:99999"):
+    for typed in ("udp:127.0.0.1:99999", "127.0.0.1:0", "udp:127.0.0.1"):
         with pytest.raises(SystemExit) as stop:
             main(["run", str(ROOT / "missions/free-running.toml"), "--gcs", typed])
         assert stop.value.code == 2
         err = capsys.readouterr().err
         assert "argument --gcs: expected udp:HOST:PORT" in err and f"got {typed!r}" in err, err
+    with pytest.raises(SystemExit):
+        main(["run", str(ROOT / "missions/free-running.toml"), "--gcs", "tcp:127.0.0.1:5760"])
+    assert "only udp:HOST:PORT is supported" in capsys.readouterr().err
+    assert _gcs_address("127.0.0.1:14550") == _gcs_address("udp:127.0.0.1:14550") == ("127.0.0.1", 14550)
 
 
 def test_an_agent_with_no_vehicle_says_what_it_waits_for():

@@ -11,7 +11,7 @@ from types import SimpleNamespace
 import pytest
 from mission_proc import RunProc, write_mission
 
-from flock_mav.mission.run_cmd import NOT_JUDGED, evaluate, summary_document
+from flock_mav.mission.run_cmd import NOT_JUDGED, evaluate, format_summary, summary_document
 from flock_mav.mission.runner import RunState
 from flock_mav.mission.spec import load_mission
 from flock_mav.review.record import Crash, RunRecord
@@ -42,6 +42,8 @@ def test_stabilized_is_not_judged_before_the_corruption_window_started(tmp_path)
                                                     "ended (at mission t = 10.2 s)"
     doc = summary_document(m, state, _reviewed({"per_crash": [], "all_within_bound": True}, 8.84))
     assert doc["ok"] is False  # interrupted: never a pass
+    text = format_summary(doc)  # neither pass nor FAIL on the terminal
+    assert "  n/j   stabilized" in text and "FAIL  stabilized" not in text and "pass  stabilized" not in text
 
 
 def test_stabilized_is_judged_after_a_whole_window(tmp_path):

@@ -31,17 +31,19 @@ NOT_FLOWN = "nothing flew"
 """The value of every criterion of a run that ended before the handover."""
 
 
-def _gcs_address(text: str) -> tuple[str, int]:
-    """--gcs udp:HOST:PORT as (HOST, PORT); the scheme is required here (the help and the docs give it),
-    and an error quotes the value as typed."""
-    from sim_vehicle.gcs_out import SCHEMES, parse_out
+CRITERION_MARK = {True: "pass", False: "FAIL", None: "n/j"}
+"""How a criterion's verdict reads in the summary: None is not judged (its event never happened)."""
+CRITERION_RICH = {True: "[green]pass[/]", False: "[red]FAIL[/]", None: "[yellow]n/j[/]"}
 
-    if text.partition(":")[0] not in SCHEMES or text.count(":") < 2:
-        raise argparse.ArgumentTypeError(f"expected udp:HOST:PORT, got {text!r}")
+
+def _gcs_address(text: str) -> tuple[str, int]:
+    """--gcs udp:HOST:PORT (or HOST:PORT, as sim-vehicle --out and MAVProxy's --out take it) as (HOST, PORT)."""
+    from sim_vehicle.gcs_out import parse_out
+
     try:
         return parse_out(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected udp:HOST:PORT (a port within 1..65535), got {text!r}") from None
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -306,7 +308,7 @@ def format_summary(doc: dict[str, Any]) -> str:
     """A plain-text summary table."""
     lines = [f"mission {doc['mission']}: {'OK' if doc['ok'] else 'FAILED'} ({_times_text(doc)})"]
     for name, c in doc["criteria"].items():
-        lines.append(f"  {'pass' if c['ok'] else 'FAIL'}  {name:<28} {_value_text(c['value'])}")
+        lines.append(f"  {CRITERION_MARK[c['ok']]:<4}  {name:<28} {_value_text(c['value'])}")
     lines.extend(f"  {'':4}  {k:<28} {_value_text(v)}" for k, v in doc["figures"].items() if v is not None)
     lines.extend(f"  note  {e['process']} exited with code {e['returncode']} {_when(e)}" for e in doc["process_exits"])
     lines.append(f"  landed {_landed_text(doc['landed'])}")
@@ -350,7 +352,7 @@ def print_summary(doc: dict[str, Any], stream: TextIO | None = None) -> None:
     table.add_column("criterion / figure", no_wrap=True)
     table.add_column("value", overflow="fold")
     for name, c in doc["criteria"].items():
-        table.add_row("[green]pass[/]" if c["ok"] else "[red]FAIL[/]", name, _value_text(c["value"]))
+        table.add_row(CRITERION_RICH[c["ok"]], name, _value_text(c["value"]))
     for k, v in doc["figures"].items():
         if v is not None:
             table.add_row("", k, _value_text(v))
