@@ -54,8 +54,9 @@ def pss_mb(pid: int) -> float:
 
 
 def machine_busy_s() -> float:
-    """CPU seconds all cores have spent busy since boot (/proc/stat: everything but idle and iowait)."""
-    fields = [int(x) for x in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
+    """CPU seconds all cores have spent busy since boot (/proc/stat: everything but idle and iowait; guest
+    time is left out, /proc/stat counts it in user time already)."""
+    fields = [int(x) for x in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:9]]
     return (sum(fields) - fields[3] - fields[4]) / os.sysconf("SC_CLK_TCK")
 
 
@@ -144,7 +145,8 @@ def fly(n: int, seconds: float, lockstep: bool = False, telemetry: bool = False,
                 "agent_cpu_share": sum(cpu) / len(cpu) / wall, "agent_rss_mb": sum(rss) / len(rss),
                 "agent_pss_mb": sum(pss) / len(pss),
                 "sim_cpu_share": sim_cpu / wall,
-                "other_cpu_share": (busy - sum(cpu) - sim_cpu) / wall, "resends": s1["resends"] - s0["resends"],
+                "other_cpu_share": max(0.0, (busy - sum(cpu) - sim_cpu) / wall),  # clock ticks: about 1 % noise
+                "resends": s1["resends"] - s0["resends"],
             }
         finally:
             sup.stop_all()
