@@ -17,7 +17,6 @@ from typing import Any
 from fastcrc import crc16
 
 from flock_mav.protocol import codec
-from flock_mav.protocol.dialect import mavlink
 from flock_mav.protocol.peek import msg_id
 
 _mcrf4xx = crc16.mcrf4xx
@@ -77,40 +76,24 @@ FAST: dict[int, _Fast] = {codec.spec(n).msg_id: _Fast(codec.spec(n)) for n in FA
 """Message id -> how to decode it here."""
 
 
+def _fast(data: bytes, start: int, total: int) -> Any:
+    """codec's frame hook: a FAST id's light message (BAD on a wrong CRC), None for pymavlink's frames."""
+    fast = FAST.get(msg_id(data, start)) if data[start] == codec.STX_V2 else None  # MAVLink 1: pymavlink's
+    if fast is None:
+        return None
+    end = start + total - (_SIG if data[start + 2] else 0)  # one past the CRC
+    if _mcrf4xx(data[start + 1 : end - _TAIL] + fast.crc_extra) != data[end - 2] | data[end - 1] << 8:
+        return codec.BAD
+    body = data[start + _HEAD : end - _TAIL]
+    size = fast.size
+    if len(body) < size:
+        body += bytes(size - len(body))
+    elif len(body) > size:
+        body = body[:size]
+    return _new(fast.cls, (*fast.unpack(body), data[start + 5], data[start + 6]))
+
+
 def decode_datagram(parser: Any, data: bytes) -> tuple[list[Any], int]:
     """Every valid frame of one datagram, as codec.decode_datagram (same messages, same bad count); the
     FAST ids as light messages, the others decoded by `parser`."""
-    out: list[Any] = []
-    bad = 0
-    data = bytes(data)
-    i = 0
-    next_candidate = codec.next_candidate
-    while True:
-        start, total = next_candidate(data, i)
-        if start < 0:
-            return out, bad
-        fast = FAST.get(msg_id(data, start)) if data[start] == codec.STX_V2 else None  # MAVLink 1: pymavlink's
-        if fast is not None:
-            end = start + total - (_SIG if data[start + 2] else 0)  # one past the CRC
-            if _mcrf4xx(data[start + 1 : end - _TAIL] + fast.crc_extra) != data[end - 2] | data[end - 1] << 8:
-                bad += 1
-                i = start + 1
-                continue
-            body = data[start + _HEAD : end - _TAIL]
-            size = fast.size
-            if len(body) < size:
-                body += bytes(size - len(body))
-            elif len(body) > size:
-                body = body[:size]
-            out.append(_new(fast.cls, (*fast.unpack(body), data[start + 5], data[start + 6])))
-            i = start + total
-            continue
-        try:
-            msg = parser.decode(bytearray(data[start : start + total]))
-        except Exception:
-            bad += 1
-            i = start + 1
-            continue
-        i = start + total
-        if not isinstance(msg, mavlink.MAVLink_unknown):
-            out.append(msg)
+    return codec.decode_datagram(parser, data, _fast)

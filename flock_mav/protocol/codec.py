@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import re
 import struct
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from functools import cache
 from typing import Any
@@ -292,12 +292,21 @@ def next_candidate(data: bytes, i: int = 0) -> tuple[int, int]:
     return -1, 0
 
 
-def decode_datagram(parser: Any, data: bytes) -> tuple[list[Any], int]:
+SKIP = object()
+"""A frame hook's answer: pass this frame over undecoded (the scan goes on after it)."""
+BAD = object()
+"""A frame hook's answer: a bad candidate (counted; the scan resumes one byte after its start)."""
+FrameHook = Callable[[bytes, int, int], Any]
+"""first(data, start, total): a message, SKIP, BAD, or None for pymavlink to decode the frame."""
+
+
+def decode_datagram(parser: Any, data: bytes, first: FrameHook | None = None) -> tuple[list[Any], int]:
     """Decode every valid frame of one datagram; returns (messages, number of bad candidates).
 
     A candidate with a wrong CRC or length is counted and the scan resumes one byte after its
     start, so a valid frame after garbage is still found. Messages of ids the dialect lacks are
-    dropped silently.
+    dropped silently. `first`, if given, sees each candidate before pymavlink does (a reader that
+    skips ids it does not read, a decoder of its own for hot messages): see FrameHook.
     """
     out: list[Any] = []
     bad = 0
@@ -307,12 +316,16 @@ def decode_datagram(parser: Any, data: bytes) -> tuple[list[Any], int]:
         start, total = next_candidate(data, i)
         if start < 0:
             return out, bad
-        try:
-            msg = parser.decode(bytearray(data[start : start + total]))
-        except Exception:
+        msg = first(data, start, total) if first is not None else None
+        if msg is None:
+            try:
+                msg = parser.decode(bytearray(data[start : start + total]))
+            except Exception:
+                msg = BAD
+        if msg is BAD:
             bad += 1
             i = start + 1
             continue
         i = start + total
-        if not isinstance(msg, mavlink.MAVLink_unknown):
+        if msg is not SKIP and not isinstance(msg, mavlink.MAVLink_unknown):
             out.append(msg)

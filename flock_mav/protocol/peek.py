@@ -24,29 +24,17 @@ def msg_id(data: bytes, start: int) -> int:
 def decode_wanted(parser: Any, data: bytes, wanted: Collection[int]) -> tuple[list[Any], int, list[int]]:
     """Decode the frames of `data` whose message id is in `wanted`, as codec.decode_datagram does;
     returns (messages, bad candidates among them, ids of the frames passed over undecoded)."""
-    out: list[Any] = []
     skipped: list[int] = []
-    bad = 0
-    data = bytes(data)
-    i = 0
-    while True:
-        start, total = codec.next_candidate(data, i)
-        if start < 0:
-            return out, bad, skipped
+
+    def unwanted(data: bytes, start: int, total: int) -> object | None:
         mid = msg_id(data, start)
-        if mid not in wanted:
-            skipped.append(mid)
-            i = start + total
-            continue
-        try:
-            msg = parser.decode(bytearray(data[start : start + total]))
-        except Exception:
-            bad += 1
-            i = start + 1
-            continue
-        i = start + total
-        if not isinstance(msg, mavlink.MAVLink_unknown):
-            out.append(msg)
+        if mid in wanted:
+            return None
+        skipped.append(mid)
+        return codec.SKIP
+
+    msgs, bad = codec.decode_datagram(parser, data, unwanted)
+    return msgs, bad, skipped
 
 
 def ids_of(names: Collection[str]) -> frozenset[int]:
