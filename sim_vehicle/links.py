@@ -369,7 +369,7 @@ class LinkPort:
             self._queue(signer.append_all(frames))
             return
         self.frames += len(frames)
-        self.top.send(TELEMETRY, signer.append_joined(frames), self.clock_us())
+        self.top.send(TELEMETRY, b"".join(signer.append_all(frames)), self.clock_us())
 
     def _queue(self, frames: Sequence[bytes]) -> None:
         for frame in frames:

@@ -238,8 +238,6 @@ def test_signing_a_batch_equals_signing_frame_by_frame_and_pymavlink_verifies_it
         clock_a.t += 2.0
         assert b.append_all(batch) == one_by_one[-len(batch):]
         clock_b.t += 2.0
-    joined, each = ls.Signer(KEY, 1, Clock(), clock_every=4), ls.Signer(KEY, 1, Clock(), clock_every=4)
-    assert joined.append_joined(frames[:3]) + joined.append_joined(frames[3:]) == b"".join(each.append_all(frames))
     mav = parser(255, 190)
     mav.signing.secret_key = KEY
     mav.signing.link_id = 0

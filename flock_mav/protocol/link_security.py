@@ -277,23 +277,14 @@ class Signer:
 
     def append(self, frame: bytes) -> bytes:
         """A frame framed with the signed flag already set (codec.frame(..., incompat=INCOMPAT_SIGNED)),
-        with its signature block added: the fast path of the simulator's links."""
-        # the timestamp: one more than the last, caught up with the clock every `clock_every` frames (and
-        # at the first), so it stays strictly increasing and near real time (inline: the simulator's hot path)
-        ts = self.timestamp + 1
-        self._count += 1
-        if self._count >= self.clock_every:
-            self._count = 0
-            ts = max(ts, timestamp_of(self.clock_s()))
-        self.timestamp = ts
-        body = frame + self._link_id + ts.to_bytes(6, "little")
-        h = self._hash.copy()
-        h.update(body)
-        return body + h.digest()[:6]
+        with its signature block added."""
+        return self.append_all((frame,))[0]
 
     def append_all(self, frames: Iterable[bytes]) -> list[bytes]:
-        """`append` of each frame in turn (the same timestamps and signatures), in one call: a link's
-        telemetry of one frame, signed without a method call per frame."""
+        """`append` of each frame in turn, in one call (a link's telemetry of one simulator frame).
+
+        Each timestamp is one more than the last, caught up with the clock every `clock_every` frames
+        (and at the first), so it stays strictly increasing and near real time."""
         base = self._hash
         link_id = self._link_id
         every = self.clock_every
@@ -311,28 +302,6 @@ class Signer:
             out.append(body + h.digest()[:6])
         self.timestamp, self._count = ts, count
         return out
-
-    def append_joined(self, frames: Iterable[bytes]) -> bytes:
-        """b"".join(append_all(frames)), built without making each signed frame on its own (one datagram)."""
-        base = self._hash
-        link_id = self._link_id
-        every = self.clock_every
-        ts, count = self.timestamp, self._count
-        parts: list[bytes] = []
-        add = parts.extend
-        for frame in frames:
-            ts += 1
-            count += 1
-            if count >= every:
-                count = 0
-                ts = max(ts, timestamp_of(self.clock_s()))
-            tail = link_id + ts.to_bytes(6, "little")
-            h = base.copy()
-            h.update(frame)
-            h.update(tail)
-            add((frame, tail, h.digest()[:6]))
-        self.timestamp, self._count = ts, count
-        return b"".join(parts)
 
     def sign(self, frame: bytes) -> bytes:
         """The signed copy of one unsigned MAVLink 2 frame (flag set, CRC recomputed, 13 bytes added)."""
