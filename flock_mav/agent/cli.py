@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 
 from flock_mav import algorithms
 from flock_mav.agent.neighbours import DEFAULT_SILENCE_S
-from flock_mav.algorithms.base import params_from_mapping
+from flock_mav.algorithms.base import key_values, params_from_mapping
 from flock_mav.errors import ParameterError
 
 if TYPE_CHECKING:
@@ -82,11 +82,7 @@ def build_core(args: argparse.Namespace) -> AgentCore:
             values.update(json.loads(args.params_json))
         except json.JSONDecodeError as exc:
             raise ParameterError("--params-json", f"not valid JSON: {exc}") from None
-    for item in args.param:
-        key, sep, value = item.partition("=")
-        if not sep:
-            raise ParameterError("--param", "use KEY=VALUE", item)
-        values[key] = value
+    values.update(key_values(args.param))
     params = params_from_mapping(alg.Params, values, where="--param") if values else alg.Params()
     if not args.altitude > 0:
         raise ParameterError("--altitude", "must be > 0", args.altitude)

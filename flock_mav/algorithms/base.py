@@ -10,7 +10,7 @@ from __future__ import annotations
 import dataclasses
 import types
 import typing
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, Protocol
 
@@ -88,6 +88,18 @@ class Algorithm(Protocol):
 
     def step(self, snapshot: Snapshot, memory: Any, params: Any) -> StepResult:
         """One Compute phase."""
+
+
+def key_values(items: Iterable[str], option: str = "--param") -> dict[str, str]:
+    """`KEY=VALUE` command-line items as a dict (the last of a repeated key wins); a ParameterError
+    naming `option` for an item without `=`."""
+    out: dict[str, str] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise ParameterError(option, "use KEY=VALUE", item)
+        out[key] = value
+    return out
 
 
 def params_from_mapping(cls: type, values: Mapping[str, object], where: str = "params") -> Any:

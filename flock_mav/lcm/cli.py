@@ -9,7 +9,7 @@ import json
 from typing import Any
 
 from flock_mav import algorithms
-from flock_mav.algorithms.base import params_from_mapping
+from flock_mav.algorithms.base import key_values, params_from_mapping
 from flock_mav.errors import ParameterError
 from flock_mav.lcm.config import LAYOUTS, CrashFault, EngineConfig
 from flock_mav.lcm.engine import RunResult, SummaryHook
@@ -52,12 +52,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def config_from_args(args: argparse.Namespace) -> EngineConfig:
     """Translate parsed options into an EngineConfig (errors name the option)."""
     alg = algorithms.get(args.algorithm)
-    kv: dict[str, str] = {}
-    for item in args.param:
-        key, sep, value = item.partition("=")
-        if not sep:
-            raise ParameterError("--param", "use KEY=VALUE", item)
-        kv[key] = value
+    kv = key_values(args.param)
     if getattr(args, "scenario", None):
         from flock_mav.lcm import scenarios
 

@@ -362,6 +362,20 @@ def run(cfg: EngineConfig, summary_hook: SummaryHook | None = None) -> RunResult
     return _Run(cfg, summary_hook).execute()
 
 
+
+def seeded_streams(seed: int) -> tuple[np.random.Generator, np.random.Generator, np.random.Generator,
+                                        np.random.Generator]:
+    """A run's four random streams, in this order: schedule, frames, layout, faults (one place for it:
+    the schedule search draws the same start and frames)."""
+    sched, frames, layout, faults = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(4))
+    return sched, frames, layout, faults
+
+
+def frame_offsets(rng_frames: np.random.Generator, n: int, spread_m: float) -> np.ndarray:
+    """Each robot's frame origin, uniform within +-spread_m per axis (Definition: anonymous frames)."""
+    return rng_frames.uniform(-spread_m, spread_m, size=(n, 2))
+
+
 class _Run:
     def __init__(self, cfg: EngineConfig, summary_hook: SummaryHook | None = None) -> None:
         self.cfg = cfg
@@ -371,8 +385,7 @@ class _Run:
         if not isinstance(self.params, self.alg.Params):
             raise ParameterError("params", f"must be {self.alg.Params.__name__} for {self.alg.name}")
         self.alg.check(self.params, cfg.n, len(cfg.crashes))
-        seeds = np.random.SeedSequence(cfg.seed).spawn(4)
-        rng_sched, rng_frames, rng_layout, self.rng_faults = (np.random.default_rng(s) for s in seeds)
+        rng_sched, rng_frames, rng_layout, self.rng_faults = seeded_streams(cfg.seed)
         n = cfg.n
         start = np.asarray(cfg.start, dtype=np.float64) if cfg.start is not None else make_layout(
             cfg.layout, n, cfg.spacing_m, rng_layout)
@@ -385,7 +398,7 @@ class _Run:
                                  "depend on the frame (docs/thesis-notes.md, ties at the EPS_M boundary)",
                                  start[[a, b]].tolist())
         self.world = _World(start)
-        self.offsets = rng_frames.uniform(-cfg.frame_offset_m, cfg.frame_offset_m, size=(n, 2))
+        self.offsets = frame_offsets(rng_frames, n, cfg.frame_offset_m)
         self._offset_rows = list(self.offsets)  # one view per robot, made once
         self.scheduler: Scheduler
         if cfg.schedule is not None:

@@ -23,10 +23,11 @@ from typing import Any
 
 import numpy as np
 
-from flock_mav.algorithms.base import params_from_mapping
+from flock_mav.algorithms.base import key_values, params_from_mapping
 from flock_mav.algorithms.ft.formation import formation_targets
 from flock_mav.errors import ParameterError
-from flock_mav.lcm.config import LAYOUTS
+from flock_mav.lcm.config import LAYOUTS, EngineConfig
+from flock_mav.lcm.engine import frame_offsets, seeded_streams
 from flock_mav.lcm.layouts import make_layout
 from flock_mav.schedule import MODELS
 from flock_mav.search import replay as rp
@@ -38,8 +39,10 @@ from flock_mav.search.model import DELTA, FULL, Spec, told_params
 
 FORMED = "formed"
 """A start already in F_T's formation (its polygon of edge d_m, leader at the origin)."""
-FRAME_OFFSET_M = 100.0
+FRAME_OFFSET_M: float = EngineConfig.__dataclass_fields__["frame_offset_m"].default
 """The engine's default frame spread (EngineConfig.frame_offset_m)."""
+SPACING_M: float = EngineConfig.__dataclass_fields__["spacing_m"].default
+"""The engine's default layout spacing (EngineConfig.spacing_m)."""
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -79,25 +82,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def engine_start(layout: str, n: int, seed: int, d_m: float = 1.0) -> np.ndarray:
-    """The start the engine draws for (layout, n, seed) (its layout stream is the third spawn), or
-    F_T's formation for `formed`."""
+    """The start the engine draws for (layout, n, seed), or F_T's formation for `formed`."""
     if layout == FORMED:
         return formation_targets(np.zeros(2), n, d_m)
-    return make_layout(layout, n, 1.0, np.random.default_rng(np.random.SeedSequence(seed).spawn(4)[2]))
+    return make_layout(layout, n, SPACING_M, seeded_streams(seed)[2])
 
 
 def engine_offsets(n: int, seed: int, spread_m: float = FRAME_OFFSET_M) -> np.ndarray:
-    """The robots' frame offsets the engine draws for this seed (its frame stream is the second spawn)."""
-    return np.random.default_rng(np.random.SeedSequence(seed).spawn(4)[1]).uniform(-spread_m, spread_m, size=(n, 2))
+    """The robots' frame offsets the engine draws for this seed."""
+    return frame_offsets(seeded_streams(seed)[1], n, spread_m)
 
 
 def _params(args: argparse.Namespace) -> tuple[Any, dict[str, str]]:
-    kv: dict[str, str] = {}
-    for item in args.param:
-        key, sep, value = item.partition("=")
-        if not sep:
-            raise ParameterError("--param", "use KEY=VALUE", item)
-        kv[key] = value
+    kv = key_values(args.param)
     from flock_mav import algorithms
 
     base = told_params(args.algorithm, args.k, args.model)
