@@ -151,6 +151,27 @@ class RecordingPort:
         self.messages.clear()
 
 
+class DatagramRecorder:
+    """Stands in for a link's tlog tap: keeps every datagram the endpoint sends."""
+
+    def __init__(self) -> None:
+        self.datagrams: list[bytes] = []
+
+    def add_datagram(self, datagram: bytes) -> None:
+        """What a Tap is given for each datagram sent."""
+        self.datagrams.append(datagram)
+
+
+def record_every_link(sim: Any) -> list[DatagramRecorder]:
+    """A recorder on each link of an in-process Simulation, vehicle by vehicle, ground then companion."""
+    recorders = []
+    for pair in sim.ports:
+        for port in pair:
+            port.endpoint.tap = DatagramRecorder()
+            recorders.append(port.endpoint.tap)
+    return recorders
+
+
 class CoreHarness:
     """A SimCore with RecordingPorts, and a ground station / agent that talk to it in-process."""
 

@@ -2,23 +2,15 @@
 
 from __future__ import annotations
 
-import socket
 import time
+
+from test_security_agent import KEY, udp
 
 from flock_mav.agent.companion_link import MAX_BATCH_BYTES, CompanionLink
 from flock_mav.protocol import codec
 from flock_mav.protocol import link_security as ls
 from flock_mav.protocol.dialect import parser
 from flock_mav.protocol.peek import ids_of
-
-KEY = ls.key_from_passphrase("mission key")
-
-
-def udp() -> socket.socket:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    s.settimeout(2.0)
-    return s
 
 
 def test_frames_written_in_a_batch_leave_in_order_in_one_signed_datagram():

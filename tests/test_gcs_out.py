@@ -12,7 +12,7 @@ import sys
 import time
 
 import pytest
-from mavproxy_driver import MAVPROXY, needs_mavproxy, say, wait_text
+from mavproxy_driver import MAVPROXY, needs_mavproxy, say, stop, wait_text
 from pymavlink import mavutil
 
 from flock_mav.protocol import ports, routing
@@ -159,9 +159,4 @@ def test_mavproxy_on_one_port_sees_and_commands_the_swarm(tmp_path):
                 assert modes == ["GUIDED"] * s + ["STABILIZE"] * (N - s), (modes, out.read_text())
             assert out.read_text().count("DO_SET_MODE: ACCEPTED") >= N
         finally:
-            p.terminate()
-            try:
-                p.wait(5)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+            stop(p)

@@ -18,6 +18,7 @@ from sim_vehicle import inbound
 from sim_vehicle import sim as sim_module
 from sim_vehicle.config import Schedule, SimConfig
 from sim_vehicle.sim import Simulation
+from sim_vehicle.testing import record_every_link
 
 _LOCAL = codec.spec("SET_POSITION_TARGET_LOCAL_NED")
 _GLOBAL = codec.spec("SET_POSITION_TARGET_GLOBAL_INT")
@@ -150,27 +151,12 @@ def test_fast_decoder_gives_pymavlinks_messages_and_bad_counts():
     assert bad_total > 300
 
 
-class _Recorder:
-    """Stands in for a link's tlog tap: keeps every datagram the endpoint sends."""
-
-    def __init__(self) -> None:
-        self.datagrams: list[bytes] = []
-
-    def add_datagram(self, datagram: bytes) -> None:
-        self.datagrams.append(datagram)
-
-
 def _flight(fast: bool, monkeypatch: pytest.MonkeyPatch) -> tuple[dict[str, np.ndarray], list[list[bytes]], int]:
     cfg = SimConfig(
         count=3, start="hover", speedup=math.inf, schedule=Schedule(rate_hz=2.0, require_agent=True), spacing_m=6.0
     )
     sim = Simulation(cfg, sink=True, epoch_us=1_700_000_000_000_000)
-    recorders = []
-    for pair in sim.ports:
-        for port in pair:
-            rec = _Recorder()
-            port.endpoint.tap = rec
-            recorders.append(rec)
+    recorders = record_every_link(sim)
     with monkeypatch.context() as m:
         if not fast:
             m.setattr(sim_module.inbound, "decode_datagram", codec.decode_datagram)

@@ -13,16 +13,7 @@ from flock_mav.protocol.link_security import key_from_passphrase
 from sim_vehicle.config import Schedule, Security, SimConfig
 from sim_vehicle.sim import Simulation
 from sim_vehicle.telemetry import LINK_COMPANION, LINK_GROUND, STREAM_INDEX
-
-
-class _Recorder:
-    """Stands in for a link's tlog tap: keeps every datagram the endpoint sends."""
-
-    def __init__(self) -> None:
-        self.datagrams: list[bytes] = []
-
-    def add_datagram(self, datagram: bytes) -> None:
-        self.datagrams.append(datagram)
+from sim_vehicle.testing import record_every_link
 
 
 def _run(bulk: bool, signed: bool, frames: int = 260) -> list[list[bytes]]:
@@ -32,12 +23,9 @@ def _run(bulk: bool, signed: bool, frames: int = 260) -> list[list[bytes]]:
     sim = Simulation(cfg, sink=True, epoch_us=1_700_000_000_000_000)  # SYSTEM_TIME alike in both runs
     core = sim.core
     core.telemetry.bulk = bulk
-    recorders = []
+    recorders = record_every_link(sim)
     for pair in sim.ports:
         for port in pair:
-            rec = _Recorder()
-            port.endpoint.tap = rec
-            recorders.append(rec)
             if port.signs:
                 port._signer.clock_s = lambda: 1.7e9  # both runs sign with the same timestamps
     # links that differ: one stream faster on one vehicle's ground link only, one off on another's companion
