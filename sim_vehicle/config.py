@@ -247,6 +247,14 @@ class Security:
     storage: Path | None = None
 
 
+def refuse_unsigned_exposure(bind: str, insecure: bool, why_unsigned: str, remedy: str) -> None:
+    """The one rule for exposure: unsigned vehicles on a non-loopback address let anyone on the network
+    fly them, so that is refused (ParameterError on `bind`) unless --insecure accepts it."""
+    if not is_loopback(bind) and not insecure:
+        raise ParameterError("bind", f"a non-loopback address {why_unsigned} lets anyone on the network fly "
+                             f"the vehicles; {remedy}, or --insecure to accept that", bind)
+
+
 def is_loopback(address: str) -> bool:
     """Whether a bind address reaches only this host (127.0.0.0/8, ::1, localhost)."""
     import ipaddress
@@ -379,9 +387,8 @@ def _check(c: SimConfig) -> None:
     sec = c.security
     if not (isinstance(sec.sysid_mygcs, int) and 1 <= sec.sysid_mygcs <= 255):
         raise bad("sysid_mygcs", "must be a system id in [1, 255]", sec.sysid_mygcs)
-    if not is_loopback(c.bind) and sec.signing_key is None and not sec.insecure:
-        raise bad("bind", "a non-loopback address without --signing-key lets anyone on the network fly the "
-                  "vehicles; add --signing-key FILE, or --insecure to accept that", c.bind)
+    if sec.signing_key is None:
+        refuse_unsigned_exposure(c.bind, sec.insecure, "without --signing-key", "add --signing-key FILE")
     if c.duration_s is not None and not (c.duration_s > 0):
         raise bad("duration_s", "must be > 0", c.duration_s)
     start_field = (lambda i: f"vehicles.positions_ne_m[{i}]") if c.starts_ne else (lambda i: "vehicles.spacing_m")

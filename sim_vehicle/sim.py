@@ -33,7 +33,7 @@ from flock_mav.protocol.ports import LOCALHOST, companion_port, control_port, gr
 from flock_mav.protocol.tlog import TlogWriter
 from flock_mav.signals import StopSignals
 from sim_vehicle import inbound
-from sim_vehicle.config import SimConfig, is_loopback
+from sim_vehicle.config import SimConfig, refuse_unsigned_exposure
 from sim_vehicle.control_interface import ControlServer, Deferred
 from sim_vehicle.core import REPLY, SimCore
 from sim_vehicle.faults import Delayed, DialectOff, Lossy, Silenced, SnapshotsStopped
@@ -173,10 +173,9 @@ class Simulation:
         """A key a ground station stored (SETUP_SIGNING) wins over --signing-key, as on ArduPilot: say so,
         and refuse a stored "signing off" on a non-loopback --bind without --insecure."""
         c = self.config
-        if stored.disables and not is_loopback(c.bind) and not c.security.insecure:
-            raise ParameterError("bind", f"vehicle {i}'s storage ({path}) turns signing off, which on a "
-                                 "non-loopback address lets anyone on the network fly it; remove that file, or "
-                                 "add --insecure to accept that", c.bind)
+        if stored.disables:
+            refuse_unsigned_exposure(c.bind, c.security.insecure, f"with vehicle {i}'s storage ({path}) turning "
+                                     "signing off", "remove that file")
         what = "signing off" if stored.disables else "its own key"
         print(f"sim-vehicle: vehicle {i} starts with {what}, stored by SETUP_SIGNING in {path} "
               "(it overrides --signing-key)", file=sys.stderr)

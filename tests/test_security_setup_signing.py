@@ -170,7 +170,7 @@ def test_a_stored_signing_off_is_refused_on_a_non_loopback_bind_without_insecure
         return SimConfig(count=1, speedup=math.inf, bind="0.0.0.0",
                          security=Security(signing_key=KEY_B, storage=tmp_path, insecure=insecure))
 
-    with pytest.raises(ParameterError, match="turns signing off") as exc:
+    with pytest.raises(ParameterError, match="turning signing off") as exc:
         Simulation(config(insecure=False), sink=True)
     assert str(stored_key_path(tmp_path, 0)) in str(exc.value)
     sim = Simulation(config(insecure=True), sink=True)
