@@ -58,8 +58,8 @@ def test_unreadable_replay_unmakeable_out_and_bad_connect_are_one_error_line(tmp
     assert "--replay: " in _error_line(capsys, "lcm", "--replay", str(junk))
     out = tmp_path / "a-file"
     out.write_text("")
-    assert "--out: cannot create" in _error_line(capsys, "run", str(ROOT / "missions/free-running.toml"), "--out",
-                                                 str(out / "run"))
+    mission = str(ROOT / "missions/free-running.toml")
+    assert "cannot create the run folder" in _error_line(capsys, "run", mission, "--out", str(out / "run"))
     agent = ("--algorithm", "move-right", "--altitude", "5", "--duration", "0.1")
     assert "--connect: " in _error_line(capsys, "agent", "--connect", "bogus:xx", *agent)
     assert "--swarm: " in _error_line(capsys, "agent", "--connect", "udpout:127.0.0.1:9", "--perception", "telemetry",

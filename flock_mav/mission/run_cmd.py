@@ -14,7 +14,6 @@ from typing import Any, TextIO
 import numpy as np
 
 from flock_mav.atomic import write_json_atomic
-from flock_mav.errors import ParameterError
 from flock_mav.mission.runner import (
     METRICS_FILE,
     SUMMARY_FILE,
@@ -399,20 +398,8 @@ def fly_and_finish(path: str | Path, out_dir: str | Path | None, progress: Calla
         return finish(mission, state, signals, progress), state
 
 
-def make_out_folder(out: str | None) -> None:
-    """Create --out now (a valid mission only), so a folder that cannot be made is one error line, exit 2."""
-    if out is None or Path(out).exists():
-        return  # the runner judges a used folder (refused, or replaced with --overwrite)
-    try:
-        Path(out).mkdir(parents=True)
-    except OSError as exc:
-        raise ParameterError("--out", f"cannot create the run folder: {exc.strerror or exc}", out) from None
-
-
 def run(args: argparse.Namespace) -> int:
     """Fly, write summary.json, print the table; exit 0 only when every criterion holds."""
-    load_mission(args.mission)  # a bad mission is refused before any folder is made
-    make_out_folder(args.out)
     view = None
     if getattr(args, "live", False):
         from flock_mav.mission.live_view import LiveView

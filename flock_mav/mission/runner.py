@@ -117,7 +117,10 @@ def claim_run_folder(out: Path, overwrite: bool = False) -> None:
                 shutil.rmtree(e)
             else:
                 e.unlink()
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise RunFolderError(f"{out}: cannot create the run folder: {exc.strerror or exc}") from None
     _write_marker(out / RUN_MARKER)
 
 
