@@ -3,7 +3,8 @@
 1. Into a sink: one process, clock flat out, every link encoding its telemetry at the default
    rates into a counting sink (the sink counts as a listener, so every stream is encoded); the
    scripted setpoints arrive as encoded MAVLink frames through the same decoder real datagrams
-   take (each vehicle gets one every 0.5 s: a slow circle about its home). Also with 2 Hz snapshot
+   take (each vehicle gets one every 0.5 s: a slow circle about its home; a frame's datagrams are handled
+   together, as the shell handles what one poll of the sockets read). Also with 2 Hz snapshot
    activations (require_agent off) for comparison, and once with no listener on any link (what
    skipping unheard links saves: nothing is encoded then).
 2. With real UDP clients: `sim-vehicle` as a subprocess at speedup 1 and one client process that
@@ -88,14 +89,14 @@ def sink_run(n: int, sim_s: float, activations: bool, signed: str | None = None,
     if signer is not None:
         script = {k: [signer.sign(d) for d in ds] for k, ds in script.items()}
     station = ("127.0.0.1", 14550)
+    batches = {k: [(i, 0, d) for i, d in enumerate(ds)] for k, ds in script.items()}
     wall0, cpu0 = time.perf_counter(), time.process_time()
     for k in range(frames):
-        for i, datagram in enumerate(script.get(k, ())):
-            if signed is None:
-                sim._datagram(i, 0, datagram)
-            else:
-                for d in sim.ports[i][0].deliver(datagram, station):
-                    sim._datagram(i, 0, d)
+        batch = batches.get(k)
+        if batch:  # a frame's datagrams handled together, as the shell handles what one poll read
+            if signed is not None:
+                batch = [(i, 0, d) for i, _, datagram in batch for d in sim.ports[i][0].deliver(datagram, station)]
+            sim._datagrams(batch)
         sim.frame()
     wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
     sent = sum(port.frames for pair in sim.ports for port in pair)

@@ -68,6 +68,11 @@ RTL_HOME_RADIUS_M = 1.0
 FTP_NAK = 129
 FTP_ERROR_FILE_NOT_FOUND = 10
 STATUSTEXT_REPEAT_US = 1_000_000
+_LOCAL_FIELDS = codec.spec("SET_POSITION_TARGET_LOCAL_NED").wire_fields
+_LOCAL_XYZ_VXYZ_YAW = tuple(_LOCAL_FIELDS.index(k) for k in ("x", "y", "z", "vx", "vy", "vz", "yaw"))
+_LOCAL_MASK, _LOCAL_FRAME, _LOCAL_TS, _LOCAL_TC = (
+    _LOCAL_FIELDS.index(k) for k in ("type_mask", "coordinate_frame", "target_system", "target_component"))
+"""Columns of SET_POSITION_TARGET_LOCAL_NED's wire fields (plain_local_setpoints reads them in bulk)."""
 AUTO = int(CopterMode.AUTO)
 _AIRBORNE = np.zeros(len(Phase), dtype=bool)
 _AIRBORNE[[int(p) for p in AIRBORNE]] = True
@@ -737,6 +742,80 @@ class Autopilot:
             f.target_alt_m[i] = float(f.alt_m[i])
         if yaw is not None:
             f.target_yaw_rad[i] = (yaw + math.pi) % (2 * math.pi) - math.pi
+
+    def plain_local_setpoints(self, vehicles: list[int], msgs: list[Any], now_us: int) -> list[Any]:
+        """SET_POSITION_TARGET_LOCAL_NED messages (inbound's light ones) for distinct vehicles: the plain
+        ones applied in one numpy pass, exactly as handle() applies each; the position each took, None
+        for each left to handle() (anything that would refuse, stop, warn or end a takeoff).
+
+        Plain: for this vehicle, GUIDED, armed, flying, a position (and velocity) target in LOCAL_NED or
+        LOCAL_OFFSET_NED, finite, sane and inside the fence. handle() reads these with the same
+        floating-point operations, so each taken target is bit for bit what handle() would set.
+        """
+        if self._limits_version != self.params.version:  # handle() reads the fence before refreshing
+            return [None] * len(msgs)
+        self.now_us = now_us
+        f = self.fleet
+        idx = np.array(vehicles, dtype=np.int64)
+        a = np.array(msgs, dtype=np.float64)  # every wire field exact in a double (floats, small ints)
+        x, y, z, vx, vy, vz, yaw = (a[:, k] for k in _LOCAL_XYZ_VXYZ_YAW)
+        mask = a[:, _LOCAL_MASK].astype(np.int64)
+        frame, ts, tc = a[:, _LOCAL_FRAME], a[:, _LOCAL_TS], a[:, _LOCAL_TC]
+        use_vel = (mask & setpoints.VEL_BITS) == 0
+        use_yaw = (mask & setpoints.YAW_BIT) == 0
+        ok = ((ts == 0) | (ts == self.sysids[idx])) & ((tc == 0) | (tc == AUTOPILOT_COMPID))
+        ok &= (f.mode[idx] == GUIDED) & f.armed[idx] & (f.phase[idx] == P_FLYING) & ~f.crashed[idx]
+        ok &= (frame == R.MAV_FRAME_LOCAL_NED) | (frame == R.MAV_FRAME_LOCAL_OFFSET_NED)
+        ok &= ((mask & (setpoints.POS_BITS | setpoints.FORCE_BIT)) == 0) & ((mask & setpoints.ACC_BITS) != 0)
+        ok &= np.isfinite(x) & np.isfinite(y) & np.isfinite(z)
+        ok &= ~use_vel | (np.isfinite(vx) & np.isfinite(vy) & np.isfinite(vz))
+        ok &= ~use_yaw | np.isfinite(yaw)
+        offset = frame == R.MAV_FRAME_LOCAL_OFFSET_NED
+        if offset.any():  # here = (pos - home, -alt), added as setpoints.from_local_ned adds it
+            x = np.where(offset, x + (f.pos_ne[idx, 0] - f.home_ne[idx, 0]), x)
+            y = np.where(offset, y + (f.pos_ne[idx, 1] - f.home_ne[idx, 1]), y)
+            z = np.where(offset, z + -f.alt_m[idx], z)
+        lim = setpoints.SANE_POSITION_M
+        ok &= (np.abs(x) <= lim) & (np.abs(y) <= lim) & (np.abs(z) <= lim)
+        lim = setpoints.SANE_SPEED_M_S
+        ok &= ~use_vel | ((np.abs(vx) <= lim) & (np.abs(vy) <= lim) & (np.abs(vz) <= lim))
+        fenced = np.flatnonzero(ok & f.fence_enabled[idx])
+        if len(fenced):  # math.hypot, as _inside_fence: np.hypot may round differently
+            j = idx[fenced]
+            north = (f.home_pos_ne[j, 0] - f.home_ne[j, 0]).tolist()
+            east = (f.home_pos_ne[j, 1] - f.home_ne[j, 1]).tolist()
+            radius = self.params.values[j, INDEX["FENCE_RADIUS"]].tolist()
+            alt_max = self.params.values[j, INDEX["FENCE_ALT_MAX"]].tolist()
+            xs, ys, zs = x[fenced].tolist(), y[fenced].tolist(), z[fenced].tolist()
+            ok[fenced] = [
+                math.hypot(xs[k] - north[k], ys[k] - east[k]) <= radius[k] and -zs[k] <= alt_max[k]
+                for k in range(len(fenced))
+            ]
+        e = np.flatnonzero(ok)
+        if not len(e):
+            return [None] * len(msgs)
+        j = idx[e]
+        f.last_setpoint_us[j] = now_us
+        f.target_type_mask[j] = mask[e]
+        f.target_vel_ne[j] = 0.0
+        f.target_acc_ne[j] = 0.0
+        f.v_mode[j] = V_ALTITUDE
+        f.h_mode[j] = H_POSITION
+        f.target_ne[j, 0] = f.home_ne[j, 0] + x[e]
+        f.target_ne[j, 1] = f.home_ne[j, 1] + y[e]
+        up = -z[e]
+        f.target_alt_m[j] = np.where(up < 0.0, 0.0, up)  # max(-z, 0.0): -0.0 stays -0.0, as with max()
+        v = e[use_vel[e]]
+        if len(v):
+            f.target_vel_ne[idx[v], 0] = vx[v]
+            f.target_vel_ne[idx[v], 1] = vy[v]
+        w = e[use_yaw[e]]
+        if len(w):
+            f.target_yaw_rad[idx[w]] = [(t + math.pi) % (2 * math.pi) - math.pi for t in yaw[w].tolist()]
+        taken: list[Any] = [None] * len(msgs)
+        for k, px, py, pz in zip(e.tolist(), x[e].tolist(), y[e].tolist(), z[e].tolist(), strict=True):
+            taken[k] = (px, py, pz)
+        return taken
 
     def _stop(self, i: int, out: Handled, why: str) -> None:
         """ArduCopter's answer to an unusable setpoint: stop and hold."""

@@ -6,7 +6,7 @@ The shell (sim.py) feeds it decoded messages and the wall clock, and gives it on
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -22,6 +22,7 @@ from sim_vehicle import perception, setpoints
 from sim_vehicle.autopilot import Autopilot
 from sim_vehicle.config import SimConfig
 from sim_vehicle.control import H_POSITION, V_ALTITUDE
+from sim_vehicle.inbound import LIGHT_LOCAL_NED as _LIGHT_LOCAL
 from sim_vehicle.lifecycle import Event
 from sim_vehicle.params import ParamStore
 from sim_vehicle.physics import PhysicsBackend
@@ -37,6 +38,8 @@ SNAPSHOT_PART = 2
 AGENT_PRESENCE_S = 3.0
 """An agent counts as present for this long (wall seconds) after its last HEARTBEAT."""
 NO_INDEX = 65535
+MIN_BATCH = 8
+"""Shorter runs of setpoints go one by one: below this the numpy pass costs more than it saves."""
 LOOK = codec.spec("FLOCK_LOOK")
 
 
@@ -159,15 +162,57 @@ class SimCore:
         if handled.error is not None:
             raise handled.error  # its replies are out; the shell logs and counts it
         if link == LINK_COMPANION and handled.setpoint is not None:
-            sp = handled.setpoint
-            target = None
-            if sp.position_local is not None:
-                target = f.home_ne[i] + np.array(sp.position_local[:2])
-            look_ms = getattr(msg, "time_boot_ms", None)
-            sid = self.tracker.answer(i, target, self.now_us, None if look_ms is None else int(look_ms), f.pos_ne[i])
-            if sid:
-                x, y, z = sp.position_local if sp.position_local is not None else (np.nan, np.nan, np.nan)
-                self._event(mavlink.FLOCK_EVENT_ANSWER, i, snapshot_id=sid, at=(x, y, z))
+            self._answered(i, msg, handled.setpoint.position_local)
+
+    def _answered(self, i: int, msg: object, position_local: tuple[float, float, float] | None) -> None:
+        """A setpoint vehicle i took on its companion link: the answer to its open activation, if any."""
+        f = self.fleet
+        target = None
+        if position_local is not None:
+            target = f.home_ne[i] + np.array(position_local[:2])
+        look_ms = getattr(msg, "time_boot_ms", None)
+        sid = self.tracker.answer(i, target, self.now_us, None if look_ms is None else int(look_ms), f.pos_ne[i])
+        if sid:
+            x, y, z = position_local if position_local is not None else (np.nan, np.nan, np.nan)
+            self._event(mavlink.FLOCK_EVENT_ANSWER, i, snapshot_id=sid, at=(x, y, z))
+
+    def receive_many(self, items: Sequence[tuple[int, int, Any]], one: Callable[[int, int, Any], None]) -> None:
+        """Decoded messages (vehicle, link, message) in arrival order, as receive() of each in turn: runs
+        of inbound's light SET_POSITION_TARGET_LOCAL_NED for distinct vehicles go through one numpy pass
+        (Autopilot.plain_local_setpoints), and every message that pass leaves, and every other, goes to
+        `one` (the shell's receive() with its error handling) in its place in the order."""
+        run: list[tuple[int, int, Any]] = []
+        seen: set[int] = set()
+        for item in items:
+            i = item[0]
+            if type(item[2]) is _LIGHT_LOCAL and i not in seen:
+                run.append(item)
+                seen.add(i)
+                continue
+            if run:
+                self._receive_run(run, one)
+                run, seen = [], set()
+            if type(item[2]) is _LIGHT_LOCAL:
+                run.append(item)
+                seen.add(i)
+            else:
+                one(*item)
+        if run:
+            self._receive_run(run, one)
+
+    def _receive_run(self, run: list[tuple[int, int, Any]], one: Callable[[int, int, Any], None]) -> None:
+        if len(run) < MIN_BATCH:
+            for item in run:
+                one(*item)
+            return
+        taken = self.autopilot.plain_local_setpoints([i for i, _, _ in run], [m for _, _, m in run], self.now_us)
+        for (i, link, msg), pos in zip(run, taken, strict=True):
+            if pos is None:
+                one(i, link, msg)
+                continue
+            self.messages_in += 1
+            if link == LINK_COMPANION:
+                self._answered(i, msg, pos)
 
     def eligible(self, i: int, wall_s: float) -> bool:
         """Whether vehicle i may be activated now: not crashed, snapshots deliverable, and an ACTIVE

@@ -74,6 +74,8 @@ class _Fast:
 
 FAST: dict[int, _Fast] = {codec.spec(n).msg_id: _Fast(codec.spec(n)) for n in FAST_NAMES}
 """Message id -> how to decode it here."""
+LIGHT_LOCAL_NED: type = FAST[codec.spec("SET_POSITION_TARGET_LOCAL_NED").msg_id].cls
+"""The light SET_POSITION_TARGET_LOCAL_NED (what core.SimCore.receive_many takes in bulk)."""
 
 
 def _fast(data: bytes, start: int, total: int) -> Any:

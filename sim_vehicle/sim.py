@@ -72,6 +72,9 @@ class Simulation:
         core.params.column("SYSID_MYGCS")[:] = config.security.sysid_mygcs
         self.sel = selectors.DefaultSelector()
         self._parser = parser()
+        self._inbox: list[tuple[int, int, bytes]] = []
+        """Datagrams read in this poll, handled at its end (poll_io) or before the same vehicle's next."""
+        self._inbox_vehicles: set[int] = set()
         self._endpoints: list[list[UdpEndpoint | SinkEndpoint]] = []
         self._swarm: list[UdpEndpoint | SinkEndpoint] = []
         """Each vehicle's swarm endpoint (telemetry perception): the radio's fixes for its agent."""
@@ -335,16 +338,38 @@ class Simulation:
             kind, where = key.data
             if kind == "udp":
                 self._udp(key.fileobj, *where)  # type: ignore[arg-type]
-            elif kind == "swarm":
-                self._swarm_in(key.fileobj, where)  # type: ignore[arg-type]
-            elif kind == "out":
+                continue
+            if kind == "out":
                 self._out_in(self._outs[where])  # type: ignore[index]
+                continue
+            self._handle_inbox()  # what came before is handled before anything else happens
+            if kind == "swarm":
+                self._swarm_in(key.fileobj, where)  # type: ignore[arg-type]
             elif kind == "wake":
                 self._signals.drain()
             elif control is not None:
                 control.on_ready(kind, where if kind == "control" else key.fileobj, events)  # type: ignore[arg-type]
+        self._handle_inbox()
         if control is not None:
             control.service()
+
+    def _to_inbox(self, i: int, link: int, data: bytes) -> None:
+        """Hold a datagram for vehicle i until the end of this poll (handled with the others in one go)."""
+        self._inbox.append((i, link, data))
+        self._inbox_vehicles.add(i)
+
+    def _handle_inbox(self) -> None:
+        """Handle the datagrams held, in arrival order (setpoints in bulk)."""
+        if self._inbox:
+            batch = self._inbox
+            self._inbox, self._inbox_vehicles = [], set()
+            self._datagrams(batch)
+
+    def _before_deliver(self, i: int) -> None:
+        """A vehicle's held datagrams are handled before its next one is checked: what they do (a key set
+        by SETUP_SIGNING, on every link of the vehicle) is what the next one's security sees."""
+        if i in self._inbox_vehicles:
+            self._handle_inbox()
 
     def _udp(self, sock: socket.socket, i: int, link: int) -> None:
         for _ in range(MAX_DATAGRAMS_PER_WAKE):
@@ -354,8 +379,9 @@ class Simulation:
                 return
             except OSError:
                 return  # e.g. an ICMP error surfaced on this socket; UDP carries on
+            self._before_deliver(i)
             for d in self.ports[i][link].deliver(data, addr):  # its security pairs the sender, or not
-                self._datagram(i, link, d)
+                self._to_inbox(i, link, d)
 
     def _out_in(self, out: GcsOut) -> None:
         """A ground-station out's datagrams: each frame to the vehicle it targets (every vehicle if none)."""
@@ -367,8 +393,9 @@ class Simulation:
             except OSError:
                 return
             for i, frames in out.receive(data, addr).items():
+                self._before_deliver(i)
                 for d in self.ports[i][LINK_GROUND].deliver_from(frames, out.security[i], out.send):
-                    self._datagram(i, LINK_GROUND, d)
+                    self._to_inbox(i, LINK_GROUND, d)
 
     def _swarm_in(self, sock: socket.socket, i: int) -> None:
         """What an agent sends on its swarm connection only tells the radio where to deliver (if it passes
@@ -385,14 +412,26 @@ class Simulation:
             ep.peers = sec.peer_list()  # type: ignore[union-attr]
 
     def _datagram(self, i: int, link: int, data: bytes) -> None:
-        msgs, bad = inbound.decode_datagram(self._parser, data)
-        self.core.bad_frames += bad
-        for m in msgs:
-            try:
-                self.core.receive(i, link, m, time.monotonic())
-            except Exception as exc:  # a peer's message must never stop the simulator
-                self.core.bad_frames += 1
-                print(f"sim-vehicle: vehicle {i}: {m.get_type()} not handled: {exc!r}", file=sys.stderr)
+        """One datagram (past its link's security) for vehicle i on `link`: decoded and handled now."""
+        self._datagrams([(i, link, data)])
+
+    def _datagrams(self, batch: list[tuple[int, int, bytes]]) -> None:
+        """Datagrams (vehicle, link, bytes) in arrival order: every frame decoded, then every message
+        handled in that order, as one by one (the setpoints of many vehicles in bulk: SimCore.receive_many)."""
+        core = self.core
+        items: list[tuple[int, int, Any]] = []
+        for i, link, data in batch:
+            msgs, bad = inbound.decode_datagram(self._parser, data)
+            core.bad_frames += bad
+            items.extend((i, link, m) for m in msgs)
+        core.receive_many(items, self._receive)
+
+    def _receive(self, i: int, link: int, m: Any) -> None:
+        try:
+            self.core.receive(i, link, m, time.monotonic())
+        except Exception as exc:  # a peer's message must never stop the simulator
+            self.core.bad_frames += 1
+            print(f"sim-vehicle: vehicle {i}: {m.get_type()} not handled: {exc!r}", file=sys.stderr)
 
     # ---- faults -------------------------------------------------------------------------------
     def crash(self, i: int) -> bool:
