@@ -447,7 +447,8 @@ class TelemetrySender:
             self._bind(ports)
         flat = self._flat
         keys = np.concatenate([np.concatenate((2 * union[pg], 2 * union[pc] + 1)) for _, union, pg, pc in due])
-        touched = np.unique(keys)
+        counts = np.bincount(keys, minlength=len(flat))  # frames per port this frame
+        touched = np.flatnonzero(counts)  # as np.unique(keys), without a sort
         mode = np.zeros(len(flat), dtype=np.int64)  # links.UNHEARD, PLAIN or SIGNED
         mode[touched] = [flat[k].telemetry_mode() for k in touched.tolist()]
         # the k-th frame of a port this frame has sequence number seq0 + k (its frames go in stream order)
@@ -457,7 +458,7 @@ class TelemetrySender:
         occurrence[order] = np.arange(len(keys)) - np.searchsorted(sorted_keys, sorted_keys, side="left")
         seqs = self._seqs
         seq_all = (seqs[keys] + occurrence) & 0xFF
-        seqs[touched] = (seqs[touched] + np.bincount(keys, minlength=len(flat))[touched]) & 0xFF
+        seqs[touched] = (seqs[touched] + counts[touched]) & 0xFF
         keep = mode[keys] != 0
         if not keep.all():
             self.skipped += int(len(keys) - keep.sum())
@@ -486,12 +487,14 @@ class TelemetrySender:
                                          self._sysid[k], self._compid[k], signed[k])
         flat_bytes = rows[np.arange(rows.shape[1])[None, :] < lengths[:, None]].tobytes()
         ends = np.cumsum(lengths)
-        port_keys, port_first = np.unique(k, return_index=True)
+        port_first = np.flatnonzero(np.concatenate(([True], k[1:] != k[:-1])))  # k is sorted: each port's first
+        port_keys = k[port_first]
         port_last = np.append(port_first[1:], len(k)) - 1
         starts = (ends - lengths).tolist()
         ends_l = ends.tolist()
+        signs = signed.tolist()
         for key, a, b in zip(port_keys.tolist(), port_first.tolist(), port_last.tolist(), strict=True):
-            if signed[key]:
+            if signs[key]:
                 flat[key].send_framed([flat_bytes[starts[j] : ends_l[j]] for j in range(a, b + 1)])
             else:
                 flat[key].send_joined(flat_bytes[starts[a] : ends_l[b]], b - a + 1)
