@@ -98,4 +98,10 @@ def _fast(data: bytes, start: int, total: int) -> Any:
 def decode_datagram(parser: Any, data: bytes) -> tuple[list[Any], int]:
     """Every valid frame of one datagram, as codec.decode_datagram (same messages, same bad count); the
     FAST ids as light messages, the others decoded by `parser`."""
+    if len(data) > _HEAD and len(data) == _HEAD + data[1] + _TAIL and data[0] == codec.STX_V2 and not data[2]:
+        # exactly one unsigned MAVLink 2 frame (what a setpoint datagram is): the scan would find it first,
+        # then nothing after it; a CRC that fails takes the scan's path (it looks for frames inside)
+        msg = _fast(data, 0, len(data))
+        if msg is not None and msg is not codec.BAD:
+            return [msg], 0
     return codec.decode_datagram(parser, data, _fast)

@@ -423,7 +423,8 @@ class Simulation:
         for i, link, data in batch:
             msgs, bad = inbound.decode_datagram(self._parser, data)
             core.bad_frames += bad
-            items.extend((i, link, m) for m in msgs)
+            for m in msgs:
+                items.append((i, link, m))
         core.receive_many(items, self._receive)
 
     def _receive(self, i: int, link: int, m: Any) -> None:
