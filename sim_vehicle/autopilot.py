@@ -8,6 +8,7 @@ touchdown, timeouts) for the whole fleet with numpy.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -757,7 +758,8 @@ class Autopilot:
         self.now_us = now_us
         f = self.fleet
         idx = np.array(vehicles, dtype=np.int64)
-        a = np.array(msgs, dtype=np.float64)  # every wire field exact in a double (floats, small ints)
+        width = len(msgs[0])  # every wire field (and the source ids) exact in a double: floats, small ints
+        a = np.fromiter(itertools.chain.from_iterable(msgs), np.float64, len(msgs) * width).reshape(-1, width)
         x, y, z, vx, vy, vz, yaw = (a[:, k] for k in _LOCAL_XYZ_VXYZ_YAW)
         mask = a[:, _LOCAL_MASK].astype(np.int64)
         frame, ts, tc = a[:, _LOCAL_FRAME], a[:, _LOCAL_TS], a[:, _LOCAL_TC]
