@@ -44,8 +44,10 @@ def _plain(rng: random.Random, ch: codec.Channel, sysid: int) -> bytes:
 
 
 def _flight(bulk: bool) -> tuple[dict[str, np.ndarray], list[list[bytes]], list, dict, int]:
-    cfg = SimConfig(count=N, start="hover", speedup=math.inf, schedule=Schedule(rate_hz=2.0, require_agent=False),
-                    spacing_m=6.0, params=(("FENCE_RADIUS", 30.0),))  # fmt: skip
+    # no resends and no stragglers: both go by wall time, which differs between the two flights
+    schedule = Schedule(rate_hz=2.0, require_agent=False, resend_s=0.0, answer_timeout_s=1e6)
+    cfg = SimConfig(count=N, start="hover", speedup=math.inf, schedule=schedule, spacing_m=6.0,
+                    params=(("FENCE_RADIUS", 30.0),))  # fmt: skip
     sim = Simulation(cfg, sink=True, epoch_us=1_700_000_000_000_000)
     recorders = record_every_link(sim)
     core = sim.core
