@@ -145,6 +145,8 @@ class PymunkBackend:
         self._slot_vehicle = order[self._slots]  # ... and which vehicle it is
         self._forces = np.zeros(2 * self._records)
         self._buf_in.set_float_buf(self._forces)
+        # the usual case: a record per vehicle, in vehicle order (slices instead of fancy indexing)
+        self._in_order = self._records == self.n and bool((order == np.arange(self.n)).all())
 
     def _key(self, arbiter: pymunk.Arbiter) -> tuple[int, int, int]:
         a, b = arbiter.shapes
@@ -175,7 +177,10 @@ class PymunkBackend:
             _lib.cpSpaceEachBody(self._space._space, self._get_iter, self._get_state)
         else:
             pymunk.batch.get_space_bodies(self._space, self._fields_out, self._buf_out)
-        raw = np.frombuffer(self._buf_out.float_buf(), dtype=np.float64).reshape(-1, 4)[self._slots]
+        raw = np.frombuffer(self._buf_out.float_buf(), dtype=np.float64).reshape(-1, 4)
+        if self._in_order:
+            return raw[:, 0:2].copy(), raw[:, 2:4].copy()
+        raw = raw[self._slots]
         pos = np.empty((self.n, 2))
         vel = np.empty((self.n, 2))
         pos[self._slot_vehicle] = raw[:, 0:2]
@@ -184,7 +189,10 @@ class PymunkBackend:
 
     def step(self, forces_ne: np.ndarray, dt_s: float, substeps: int) -> list[Contact]:
         per_record = self._forces.reshape(-1, 2)
-        per_record[self._slots] = np.asarray(forces_ne, dtype=np.float64)[self._slot_vehicle]
+        if self._in_order:
+            per_record[:] = forces_ne
+        else:
+            per_record[self._slots] = np.asarray(forces_ne, dtype=np.float64)[self._slot_vehicle]
         self._new = []
         space = self._space
         if not self.direct_c or (space._bodies_to_check or space._add_later or space._remove_later
