@@ -160,6 +160,28 @@ class StreamRates:
         self.min_due_us[link, stream] = nd[live].min() if live.any() else np.iinfo(np.int64).max
         return idx
 
+    def due_all(self, now_us: int) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+        """due() of every (link, stream) at once: stream -> (vehicles due on the ground link, on the
+        companion link), for the streams due on either; the same next due times as due() one by one."""
+        pending = self.min_due_us <= now_us
+        if not pending.any():
+            return {}
+        links, streams = pending.nonzero()
+        iv = self.interval_us[links, streams]  # (pending rows, n)
+        nd = self.next_due_us[links, streams]
+        live = iv > 0
+        hit = live & (nd <= now_us)
+        nxt = nd + iv
+        nd = np.where(hit, np.where(nxt <= now_us, now_us + iv, nxt), nd)
+        self.next_due_us[links, streams] = nd
+        self.min_due_us[links, streams] = np.where(live, nd, np.iinfo(np.int64).max).min(axis=1)
+        out: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        for row, (link, stream) in enumerate(zip(links.tolist(), streams.tolist(), strict=True)):
+            idx = hit[row].nonzero()[0]
+            pair = out.get(stream, (self._none, self._none))
+            out[stream] = (idx, pair[1]) if link == LINK_GROUND else (pair[0], idx)
+        return out
+
 
 class TelemetryBuilder:
     """Builds telemetry records of any set of vehicles from the fleet state."""
@@ -379,9 +401,8 @@ class TelemetrySender:
         live = ~f.crashed
         guided = f.mode == int(CopterMode.GUIDED)
         out = []
-        for s, stream in enumerate(STREAMS):
-            due_g = self.rates.due(LINK_GROUND, s, now_us)
-            due_c = self.rates.due(LINK_COMPANION, s, now_us)
+        for s, (due_g, due_c) in sorted(self.rates.due_all(now_us).items()):
+            stream = STREAMS[s]
             if not len(due_g) and not len(due_c):
                 continue
             same = len(due_g) == len(due_c) and (due_g == due_c).all()
