@@ -172,6 +172,10 @@ def choose_destination(
         if _straight_ok(own, ux, uy, cap, zone, near, clearance, history):
             return Choice(np.array([own[0] + cap * ux, own[1] + cap * uy]), 0)
     dirs = _directions(base)
+    if fast:
+        end = _nearest_feasible(own, dirs, zone, goal, cap, min(floor, cap) * (1 - 1e-9), near, clearance, history)
+        if end is not None:
+            return Choice(end, 0)
     room = np.minimum(_zone_limits(dirs, zone), cap)
     if len(history):
         room = np.minimum(room, _history_limits(own, dirs, history))
@@ -277,6 +281,148 @@ def _straight_ok(
         if math.hypot(ex - ax - t_end * sx, ey - ay - t_end * sy) < length * _BACKTRACK_SIN:
             return False
     return True
+
+
+def _ge_hypot(dx: float, dy: float, limit: float) -> bool:
+    """np.hypot(dx, dy) >= limit, from math.hypot unless the two could fall on different sides."""
+    value = math.hypot(dx, dy)
+    if abs(value - limit) > 1e-9 * limit + 1e-300:
+        return value >= limit
+    return bool(np.hypot(dx, dy) >= limit)
+
+
+def _point_limits(own: np.ndarray, dirs: np.ndarray, pts: np.ndarray, clearance: float) -> list[list[float]]:
+    """_obstacle_limits as lists: per direction, per point, how far before coming within clearance."""
+    w = pts - own
+    c2 = clearance**2
+    dist2 = [wx * wx + wy * wy for wx, wy in w.tolist()]
+    out = []
+    for row in (dirs @ w.T).tolist():  # the same matrix product as _obstacle_limits
+        lim = []
+        for proj, d2 in zip(row, dist2, strict=True):
+            perp2 = d2 - proj * proj
+            inside = d2 < c2
+            if proj > 0 and perp2 < c2 and not inside:
+                lim.append(max(proj - math.sqrt(max(c2 - perp2, 0.0)), 0.0))
+            elif inside and proj > 0:
+                lim.append(0.0)
+        out.append(lim)
+    return out
+
+
+def _nearest_feasible(
+    own: np.ndarray,
+    dirs: np.ndarray,
+    zone: Zone,
+    goal: np.ndarray,
+    cap: float,
+    least: float,
+    near: np.ndarray,
+    clearance: float,
+    history: np.ndarray,
+) -> np.ndarray | None:
+    """The search's first try (moves of at least `least`, crash clearance kept), direction by
+    direction, nearest-possible first, until no direction left could end nearer the goal: the end
+    the full search picks, or None when no direction passes (the full search then relaxes).
+
+    Scalar twin of _zone_limits, _history_limits, _obstacle_limits and _clear_of_history: the same
+    IEEE operations per direction and segment, numpy's matrix products (computed whole, as there)
+    and numpy's hypot wherever its rounding could differ from math.hypot's.
+    """
+    ox, oy = float(own[0]), float(own[1])
+    gx, gy = float(goal[0]), float(goal[1])
+    dl = dirs.tolist()
+    ndir = len(dl)
+    reach = zone.reach_m
+    bounds = zone.bounds.tolist()
+    dots = (dirs @ zone.normals.T).tolist() if bounds else None
+    segs = history.tolist()
+    seg_len = np.hypot(history[:, 1, 0] - history[:, 0, 0], history[:, 1, 1] - history[:, 0, 1]) if segs else None
+    hist = []
+    for ((ax, ay), (bx, by)), sl in zip(segs, seg_len.tolist() if segs else (), strict=True):
+        e0, e1 = bx - ax, by - ay
+        w0, w1 = ax - ox, ay - oy
+        hist.append((ax, ay, e0, e1, w0, w1, bx - ox, by - oy, w0 * e1 - w1 * e0, 1e-12 * max(sl, EPS_M),
+                     max(e0 * e0 + e1 * e1, EPS_M**2)))
+    backtrack = [False] * ndir
+    if segs:
+        for along in _backtrack_directions(own, history, seg_len):
+            for j, row in enumerate((dirs @ along.T).tolist()):
+                if any(v > _BACKTRACK_COS for v in row):
+                    backtrack[j] = True
+    vertices = _history_vertices(own, history) if segs else _NO_POINTS
+    vert = _point_limits(own, dirs, vertices, _VERTEX_CLEARANCE_M) if len(vertices) else None
+    crash = _point_limits(own, dirs, near, clearance) if len(near) else None
+    tol_t = MIN_MOVE_M / 10
+    # a lower bound on how near the goal each direction's end can be (moves in [least, cap])
+    vx, vy = gx - ox, gy - oy
+    slack = 1e-9 * (math.hypot(vx, vy) + cap) + 1e-12 * (1 + abs(ox) + abs(oy) + abs(gx) + abs(gy))
+    lower = []
+    for ux, uy in dl:
+        t = min(max(vx * ux + vy * uy, least), cap)
+        lower.append(math.hypot(vx - t * ux, vy - t * uy))
+    found: list[tuple[int, float, float, float]] = []
+    best = math.inf
+    for j in sorted(range(ndir), key=lower.__getitem__):
+        if lower[j] > best * (1 + 1e-9) + 2 * slack:
+            break
+        ux, uy = dl[j]
+        length = reach
+        if dots is not None:
+            for b, d in zip(bounds, dots[j], strict=True):
+                if d > 1e-12:
+                    length = min(length, b / d)
+        length = min(length, cap)
+        if length < least:
+            continue
+        if segs:
+            if backtrack[j]:
+                length = min(length, 0.0)  # what _history_limits gives a backtracking direction
+            for _ax, _ay, e0, e1, w0, w1, b0, b1, cross_we, par, _ee in hist:
+                denom = ux * e1 - uy * e0
+                cross_wu = w0 * uy - w1 * ux
+                if abs(denom) <= par:
+                    if abs(cross_wu) <= EPS_M:
+                        ta = w0 * ux + w1 * uy
+                        tb = b0 * ux + b1 * uy
+                        if max(ta, tb) > tol_t:
+                            length = min(length, max(min(ta, tb), 0.0) / 2)
+                else:
+                    t = cross_we / denom
+                    s = cross_wu / denom
+                    if s >= -1e-9 and s <= 1 + 1e-9 and t > tol_t:
+                        length = min(length, t / 2)
+        for lims in (vert, crash):
+            if lims is not None and lims[j]:
+                length = min(length, *lims[j])
+        if length < least:
+            continue
+        if not math.isfinite(length):
+            return None  # an unbounded zone: left to the full search
+        ex, ey = ox + ux * length, oy + uy * length
+        if segs:
+            thr = length * _BACKTRACK_SIN
+            clear = True
+            for ax, ay, e0, e1, _w0, _w1, _b0, _b1, _cw, _par, ee in hist:
+                r0, r1 = ex - ax, ey - ay
+                s = min(max((r0 * e0 + r1 * e1) / ee, 0.0), 1.0)
+                if not _ge_hypot(r0 - s * e0, r1 - s * e1, thr):
+                    clear = False
+                    break
+            if not clear:
+                continue
+        dist = math.hypot(ex - gx, ey - gy)
+        found.append((j, ex, ey, dist))
+        best = min(best, dist)
+    if not found:
+        return None
+    close = sorted(f for f in found if f[3] <= best * (1 + 1e-9) + 2 * slack)
+    if len(close) > 1:
+        ends = np.array([f[1:3] for f in close])
+        pick = close[int(np.argmin(np.hypot(*(ends - goal).T)))]
+    else:
+        pick = close[0]
+    return np.array([pick[1], pick[2]])
 
 
 _HORIZ = np.array([[1.0, 0.0], [-1.0, 0.0]])
