@@ -291,23 +291,42 @@ def _ge_hypot(dx: float, dy: float, limit: float) -> bool:
     return bool(np.hypot(dx, dy) >= limit)
 
 
-def _point_limits(own: np.ndarray, dirs: np.ndarray, pts: np.ndarray, clearance: float) -> list[list[float]]:
-    """_obstacle_limits as lists: per direction, per point, how far before coming within clearance."""
+def _point_limits(
+    own: np.ndarray, dirs: np.ndarray, pts: np.ndarray, clearance: float, cap: float
+) -> _PointLimits | None:
+    """What _obstacle_limits needs per direction, for the points that could bound a move of at most
+    `cap` (a farther point's limit exceeds cap): None when there are none."""
+    c = clearance
     w = pts - own
-    c2 = clearance**2
     dist2 = [wx * wx + wy * wy for wx, wy in w.tolist()]
-    out = []
-    for row in (dirs @ w.T).tolist():  # the same matrix product as _obstacle_limits
-        lim = []
-        for proj, d2 in zip(row, dist2, strict=True):
-            perp2 = d2 - proj * proj
-            inside = d2 < c2
-            if proj > 0 and perp2 < c2 and not inside:
-                lim.append(max(proj - math.sqrt(max(c2 - perp2, 0.0)), 0.0))
-            elif inside and proj > 0:
-                lim.append(0.0)
-        out.append(lim)
-    return out
+    reach2 = (cap + c) ** 2 * (1 + 1e-6)
+    keep = [q for q, d2 in enumerate(dist2) if d2 <= reach2]
+    if not keep:
+        return None
+    return _PointLimits((dirs @ w.T).tolist(), [dist2[q] for q in keep], keep, c**2)
+
+
+@dataclass(slots=True)
+class _PointLimits:
+    """The matrix product of _obstacle_limits (computed whole, as there) and the points kept."""
+
+    proj: list[list[float]]
+    dist2: list[float]
+    keep: list[int]
+    c2: float
+
+    def limit(self, j: int, length: float) -> float:
+        """min(length, direction j's limit), the same IEEE operations as _obstacle_limits."""
+        row, c2 = self.proj[j], self.c2
+        for q, d2 in zip(self.keep, self.dist2, strict=True):
+            proj = row[q]
+            if proj > 0:
+                perp2 = d2 - proj * proj
+                if d2 < c2:
+                    length = min(length, 0.0)
+                elif perp2 < c2:
+                    length = min(length, max(proj - math.sqrt(max(c2 - perp2, 0.0)), 0.0))
+        return length
 
 
 def _nearest_feasible(
@@ -344,15 +363,10 @@ def _nearest_feasible(
         w0, w1 = ax - ox, ay - oy
         hist.append((ax, ay, e0, e1, w0, w1, bx - ox, by - oy, w0 * e1 - w1 * e0, 1e-12 * max(sl, EPS_M),
                      max(e0 * e0 + e1 * e1, EPS_M**2)))
-    backtrack = [False] * ndir
-    if segs:
-        for along in _backtrack_directions(own, history, seg_len):
-            for j, row in enumerate((dirs @ along.T).tolist()):
-                if any(v > _BACKTRACK_COS for v in row):
-                    backtrack[j] = True
+    backtrack = [(dirs @ along.T).tolist() for along in _backtrack_directions(own, history, seg_len)] if segs else []
     vertices = _history_vertices(own, history) if segs else _NO_POINTS
-    vert = _point_limits(own, dirs, vertices, _VERTEX_CLEARANCE_M) if len(vertices) else None
-    crash = _point_limits(own, dirs, near, clearance) if len(near) else None
+    limits = [lim for pts, c in ((vertices, _VERTEX_CLEARANCE_M), (near, clearance)) if len(pts)
+              and (lim := _point_limits(own, dirs, pts, c, cap)) is not None]
     tol_t = MIN_MOVE_M / 10
     # a lower bound on how near the goal each direction's end can be (moves in [least, cap])
     vx, vy = gx - ox, gy - oy
@@ -376,7 +390,7 @@ def _nearest_feasible(
         if length < least:
             continue
         if segs:
-            if backtrack[j]:
+            if any(v > _BACKTRACK_COS for rows in backtrack for v in rows[j]):
                 length = min(length, 0.0)  # what _history_limits gives a backtracking direction
             for _ax, _ay, e0, e1, w0, w1, b0, b1, cross_we, par, _ee in hist:
                 denom = ux * e1 - uy * e0
@@ -392,9 +406,8 @@ def _nearest_feasible(
                     s = cross_wu / denom
                     if s >= -1e-9 and s <= 1 + 1e-9 and t > tol_t:
                         length = min(length, t / 2)
-        for lims in (vert, crash):
-            if lims is not None and lims[j]:
-                length = min(length, *lims[j])
+        for lim in limits:
+            length = lim.limit(j, length)
         if length < least:
             continue
         if not math.isfinite(length):
