@@ -173,7 +173,8 @@ def choose_destination(
             return Choice(np.array([own[0] + cap * ux, own[1] + cap * uy]), 0)
     dirs = _directions(base)
     if fast:
-        end = _nearest_feasible(own, dirs, zone, goal, cap, min(floor, cap) * (1 - 1e-9), near, clearance, history)
+        end = _nearest_feasible(own, dirs, zone, goal, cap, min(floor, cap) * (1 - 1e-9), near, clearance, history,
+                                aimed)
         if end is not None:
             return Choice(end, 0)
     room = np.minimum(_zone_limits(dirs, zone), cap)
@@ -339,6 +340,7 @@ def _nearest_feasible(
     near: np.ndarray,
     clearance: float,
     history: np.ndarray,
+    aimed: bool,
 ) -> np.ndarray | None:
     """The search's first try (moves of at least `least`, crash clearance kept), direction by
     direction, nearest-possible first, until no direction left could end nearer the goal: the end
@@ -368,27 +370,23 @@ def _nearest_feasible(
     limits = [lim for pts, c in ((vertices, _VERTEX_CLEARANCE_M), (near, clearance)) if len(pts)
               and (lim := _point_limits(own, dirs, pts, c, cap)) is not None]
     tol_t = MIN_MOVE_M / 10
-    # a lower bound on how near the goal each direction's end can be (moves in [least, cap])
-    vx, vy = gx - ox, gy - oy
-    slack = 1e-9 * (math.hypot(vx, vy) + cap) + 1e-12 * (1 + abs(ox) + abs(oy) + abs(gx) + abs(gy))
-    lower = []
-    for ux, uy in dl:
-        t = min(max(vx * ux + vy * uy, least), cap)
-        lower.append(math.hypot(vx - t * ux, vy - t * uy))
-    found: list[tuple[int, float, float, float]] = []
-    best = math.inf
-    for j in sorted(range(ndir), key=lower.__getitem__):
-        if lower[j] > best * (1 + 1e-9) + 2 * slack:
-            break
+
+    def evaluate(j: int, within: float) -> tuple[int, float, float, float] | None:
+        """Direction j's end and its distance to the goal, if the first try accepts it and it may
+        end within `within` of the goal."""
         ux, uy = dl[j]
         length = reach
         if dots is not None:
             for b, d in zip(bounds, dots[j], strict=True):
-                if d > 1e-12:
-                    length = min(length, b / d)
+                if d > 1e-12 and b / d < length:
+                    length = b / d
         length = min(length, cap)
         if length < least:
-            continue
+            return None
+        if length < cap:  # the zone alone may already keep this direction from ending near enough
+            t = min(max(vx * ux + vy * uy, least), length)
+            if math.hypot(vx - t * ux, vy - t * uy) > within:
+                return None
         if segs:
             if any(v > _BACKTRACK_COS for rows in backtrack for v in rows[j]):
                 length = min(length, 0.0)  # what _history_limits gives a backtracking direction
@@ -409,27 +407,71 @@ def _nearest_feasible(
         for lim in limits:
             length = lim.limit(j, length)
         if length < least:
-            continue
+            return None
         if not math.isfinite(length):
-            return None  # an unbounded zone: left to the full search
+            raise OverflowError  # an unbounded zone: left to the full search
         ex, ey = ox + ux * length, oy + uy * length
+        dist = math.hypot(ex - gx, ey - gy)
+        if dist > within:
+            return None
         if segs:
             thr = length * _BACKTRACK_SIN
-            clear = True
             for ax, ay, e0, e1, _w0, _w1, _b0, _b1, _cw, _par, ee in hist:
                 r0, r1 = ex - ax, ey - ay
                 s = min(max((r0 * e0 + r1 * e1) / ee, 0.0), 1.0)
                 if not _ge_hypot(r0 - s * e0, r1 - s * e1, thr):
-                    clear = False
+                    return None
+        return j, ex, ey, dist
+
+    # A lower bound on how near the goal a direction's end can be (a move in [least, cap]), with a
+    # slack far above the rounding of the ends and distances: no direction whose bound exceeds the
+    # nearest end found (plus the slack) can be the search's choice.
+    vx, vy = gx - ox, gy - oy
+    slack = 2e-9 * (math.hypot(vx, vy) + cap) + 2e-12 * (1 + abs(ox) + abs(oy) + abs(gx) + abs(gy))
+
+    def bound(j: int) -> float:
+        ux, uy = dl[j]
+        t = min(max(vx * ux + vy * uy, least), cap)
+        return math.hypot(vx - t * ux, vy - t * uy)
+
+    found: list[tuple[int, float, float, float]] = []
+    best = math.inf
+
+    def visit(j: int, lb: float) -> bool:
+        """Evaluate direction j unless its bound `lb` rules it out; False when it does."""
+        nonlocal best
+        within = best * (1 + 1e-9) + slack
+        if lb > within:
+            return False
+        if (hit := evaluate(j, within)) is not None:
+            found.append(hit)
+            best = min(best, hit[3])
+        return True
+
+    try:
+        if aimed:
+            # the bound grows with the angle from the goal's direction and |_OFFSETS| never
+            # decreases: the first direction ruled out rules out the rest; the two horizontals go
+            # in where their bounds put them
+            spare = sorted((bound(j), j) for j in range(len(_OFFSETS), ndir))
+            for j in range(len(_OFFSETS)):
+                lb = bound(j)
+                while spare and spare[0][0] <= lb:
+                    visit(spare[0][1], spare.pop(0)[0])
+                if not visit(j, lb):
                     break
-            if not clear:
-                continue
-        dist = math.hypot(ex - gx, ey - gy)
-        found.append((j, ex, ey, dist))
-        best = min(best, dist)
+            for lb, h in spare:
+                visit(h, lb)
+        else:
+            bounds_all = [bound(j) for j in range(ndir)]
+            for j in sorted(range(ndir), key=bounds_all.__getitem__):
+                if not visit(j, bounds_all[j]):
+                    break
+    except OverflowError:
+        return None
     if not found:
         return None
-    close = sorted(f for f in found if f[3] <= best * (1 + 1e-9) + 2 * slack)
+    close = sorted(f for f in found if f[3] <= best * (1 + 1e-9) + slack)
     if len(close) > 1:
         ends = np.array([f[1:3] for f in close])
         pick = close[int(np.argmin(np.hypot(*(ends - goal).T)))]
