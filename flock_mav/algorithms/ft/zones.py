@@ -292,13 +292,10 @@ def _ge_hypot(dx: float, dy: float, limit: float) -> bool:
     return bool(np.hypot(dx, dy) >= limit)
 
 
-def _point_limits(
-    own: np.ndarray, dirs: np.ndarray, pts: np.ndarray, clearance: float, cap: float
-) -> _PointLimits | None:
-    """What _obstacle_limits needs per direction, for the points that could bound a move of at most
-    `cap` (a farther point's limit exceeds cap): None when there are none."""
+def _point_limits(dirs: np.ndarray, w: np.ndarray, clearance: float, cap: float) -> _PointLimits | None:
+    """What _obstacle_limits needs per direction, for the points (`w`: minus own) that could bound a
+    move of at most `cap` (a farther point's limit exceeds cap): None when there are none."""
     c = clearance
-    w = pts - own
     dist2 = [wx * wx + wy * wy for wx, wy in w.tolist()]
     reach2 = (cap + c) ** 2 * (1 + 1e-6)
     keep = [q for q, d2 in enumerate(dist2) if d2 <= reach2]
@@ -358,17 +355,22 @@ def _nearest_feasible(
     bounds = zone.bounds.tolist()
     dots = (dirs @ zone.normals.T).tolist() if bounds else None
     segs = history.tolist()
-    seg_len = np.hypot(history[:, 1, 0] - history[:, 0, 0], history[:, 1, 1] - history[:, 0, 1]) if segs else None
+    if not math.isfinite(ox + oy + gx + gy + sum(v for seg in segs for q in seg for v in q)):
+        return None  # NaN or infinity somewhere: left to the full search
+    edges = [(bx - ax, by - ay) for (ax, ay), (bx, by) in segs]  # as history[:, 1] - history[:, 0]
+    seg_len = np.hypot(*zip(*edges, strict=True)) if segs else None
     hist = []
-    for ((ax, ay), (bx, by)), sl in zip(segs, seg_len.tolist() if segs else (), strict=True):
-        e0, e1 = bx - ax, by - ay
+    for ((ax, ay), (bx, by)), (e0, e1), sl in zip(segs, edges, seg_len.tolist() if segs else (), strict=True):
         w0, w1 = ax - ox, ay - oy
         hist.append((ax, ay, e0, e1, w0, w1, bx - ox, by - oy, w0 * e1 - w1 * e0, 1e-12 * max(sl, EPS_M),
                      max(e0 * e0 + e1 * e1, EPS_M**2)))
     backtrack = [(dirs @ along.T).tolist() for along in _backtrack_directions(own, history, seg_len)] if segs else []
-    vertices = _history_vertices(own, history) if segs else _NO_POINTS
-    limits = [lim for pts, c in ((vertices, _VERTEX_CLEARANCE_M), (near, clearance)) if len(pts)
-              and (lim := _point_limits(own, dirs, pts, c, cap)) is not None]
+    # _history_vertices less own, as one array (what _obstacle_limits's pts - own gives)
+    away = [(qx - ox, qy - oy) for seg in segs for qx, qy in seg
+            if max(abs(qx - ox), abs(qy - oy)) > _TOUCH_M]
+    limits = [lim for w, c in ((np.array(away) if away else None, _VERTEX_CLEARANCE_M),
+                               (near - own if len(near) else None, clearance))
+              if w is not None and (lim := _point_limits(dirs, w, c, cap)) is not None]
     tol_t = MIN_MOVE_M / 10
 
     def evaluate(j: int, within: float) -> tuple[int, float, float, float] | None:
@@ -568,12 +570,12 @@ def _history_limits(own: np.ndarray, dirs: np.ndarray, segs: np.ndarray) -> np.n
     return t_hist
 
 
-def _le(value: float, limit: float, exact: object) -> bool:
-    """value <= limit, where `value` is math's rounding of a quantity numpy rounds as `exact()`:
-    numpy's own figure decides only when the two could round to different sides of the limit."""
-    if abs(value - limit) > 1e-9 * limit:
+def _le_hypot(dx: float, dy: float, limit: float) -> bool:
+    """np.hypot(dx, dy) <= limit, from math.hypot unless the two could fall on different sides."""
+    value = math.hypot(dx, dy)
+    if abs(value - limit) > 1e-9 * limit + 1e-300:
         return value <= limit
-    return bool(exact() <= limit)
+    return bool(np.hypot(dx, dy) <= limit)
 
 
 def _backtrack_directions(own: np.ndarray, segs: np.ndarray, seg_len: np.ndarray) -> list[np.ndarray]:
@@ -592,16 +594,19 @@ def _backtrack_directions(own: np.ndarray, segs: np.ndarray, seg_len: np.ndarray
         rx, ry = ox - ax, oy - ay
         s_own = min(max((rx * ex + ry * ey) / max(sl * sl, floor2), 0.0), 1.0)
         dx, dy = rx - s_own * ex, ry - s_own * ey
-        if _le(math.hypot(dx, dy), _TOUCH_M, lambda dx=dx, dy=dy: np.hypot(dx, dy)):
+        if _le_hypot(dx, dy, _TOUCH_M):
             for group, (qx, qy) in ((starts, (ax, ay)), (ends, (bx, by))):
                 wx, wy = qx - ox, qy - oy
-                if not _le(math.hypot(wx, wy), EPS_M, lambda wx=wx, wy=wy: np.hypot(wx, wy)):
+                if not _le_hypot(wx, wy, EPS_M):
                     group.append((wx, wy))
     out = []
     for group in (starts, ends):
         if group:
-            away = np.array(group)
-            out.append(away / np.hypot(away[:, 0], away[:, 1])[:, None])
+            unit = []
+            for x, y in group:
+                h = float(np.hypot(x, y))  # the divisor: numpy's rounding, as the array pass had it
+                unit.append((x / h, y / h))
+            out.append(np.array(unit))
     return out
 
 
