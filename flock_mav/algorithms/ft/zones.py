@@ -156,7 +156,10 @@ def choose_destination(
     positions of suspected robots, kept `clearance` away from the path. history: (h, 2, 2) own
     path segments of the last k+1 activations, never crossed again. rest_direction: the direction
     tried first when the robot already sits on its goal (0: Right(r_i), as Algorithm 3). fast: try
-    the straight move first (the best possible when it is feasible at full length; same result).
+    the straight move first (the best possible when it is feasible at full length and max_len is at
+    most the goal's distance, as the callers pass it), then the search's first try direction by
+    direction (_nearest_feasible: the full search's choice, to the bit); fast=False runs the full
+    numpy search alone (the reference the tests compare with).
     """
     gx, gy = float(goal[0] - own[0]), float(goal[1] - own[1])
     aimed = math.hypot(gx, gy) > EPS_M
