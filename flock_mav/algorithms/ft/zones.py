@@ -287,14 +287,6 @@ def _straight_ok(
     return True
 
 
-def _ge_hypot(dx: float, dy: float, limit: float) -> bool:
-    """np.hypot(dx, dy) >= limit, from math.hypot unless the two could fall on different sides."""
-    value = math.hypot(dx, dy)
-    if abs(value - limit) > 1e-9 * limit + 1e-300:
-        return value >= limit
-    return bool(np.hypot(dx, dy) >= limit)
-
-
 def _point_limits(dirs: np.ndarray, w: np.ndarray, clearance: float, cap: float) -> _PointLimits | None:
     """What _obstacle_limits needs per direction, for the points (`w`: minus own) that could bound a
     move of at most `cap` (a farther point's limit exceeds cap): None when there are none."""
@@ -362,11 +354,11 @@ def _nearest_feasible(
         return None  # NaN or infinity somewhere: left to the full search
     edges = [(bx - ax, by - ay) for (ax, ay), (bx, by) in segs]  # as history[:, 1] - history[:, 0]
     seg_len = np.hypot(*zip(*edges, strict=True)) if segs else None
-    hist = []
+    crossing, ending = [], []  # per segment: what the crossing test and the end's clearance use
     for ((ax, ay), (bx, by)), (e0, e1), sl in zip(segs, edges, seg_len.tolist() if segs else (), strict=True):
         w0, w1 = ax - ox, ay - oy
-        hist.append((ax, ay, e0, e1, w0, w1, bx - ox, by - oy, w0 * e1 - w1 * e0, 1e-12 * max(sl, EPS_M),
-                     max(e0 * e0 + e1 * e1, EPS_M**2)))
+        crossing.append((e0, e1, w0, w1, bx - ox, by - oy, w0 * e1 - w1 * e0, 1e-12 * max(sl, EPS_M)))
+        ending.append((ax, ay, e0, e1, max(e0 * e0 + e1 * e1, EPS_M**2)))
     backtrack = [(dirs @ along.T).tolist() for along in _backtrack_directions(own, history, seg_len)] if segs else []
     # _history_vertices less own, as one array (what _obstacle_limits's pts - own gives)
     away = [(qx - ox, qy - oy) for seg in segs for qx, qy in seg
@@ -386,29 +378,28 @@ def _nearest_feasible(
                 if d > 1e-12 and b / d < length:
                     length = b / d
         length = min(length, cap)
+        for e0, e1, w0, w1, b0, b1, cross_we, par in crossing:
+            denom = ux * e1 - uy * e0
+            cross_wu = w0 * uy - w1 * ux
+            if abs(denom) <= par:
+                if abs(cross_wu) <= EPS_M:
+                    ta = w0 * ux + w1 * uy
+                    tb = b0 * ux + b1 * uy
+                    if max(ta, tb) > tol_t:
+                        length = min(length, max(min(ta, tb), 0.0) / 2)
+            else:
+                t = cross_we / denom
+                s = cross_wu / denom
+                if s >= -1e-9 and s <= 1 + 1e-9 and t > tol_t and t / 2 < length:
+                    length = t / 2
         if length < least:
             return None
-        if length < cap:  # the zone alone may already keep this direction from ending near enough
+        if length < cap:  # the zone and the history alone may keep this direction from ending near enough
             t = min(max(vx * ux + vy * uy, least), length)
             if math.hypot(vx - t * ux, vy - t * uy) > within:
                 return None
-        if segs:
-            if any(v > _BACKTRACK_COS for rows in backtrack for v in rows[j]):
-                length = min(length, 0.0)  # what _history_limits gives a backtracking direction
-            for _ax, _ay, e0, e1, w0, w1, b0, b1, cross_we, par, _ee in hist:
-                denom = ux * e1 - uy * e0
-                cross_wu = w0 * uy - w1 * ux
-                if abs(denom) <= par:
-                    if abs(cross_wu) <= EPS_M:
-                        ta = w0 * ux + w1 * uy
-                        tb = b0 * ux + b1 * uy
-                        if max(ta, tb) > tol_t:
-                            length = min(length, max(min(ta, tb), 0.0) / 2)
-                else:
-                    t = cross_we / denom
-                    s = cross_wu / denom
-                    if s >= -1e-9 and s <= 1 + 1e-9 and t > tol_t:
-                        length = min(length, t / 2)
+        if backtrack and any(v > _BACKTRACK_COS for rows in backtrack for v in rows[j]):
+            length = min(length, 0.0)  # what _history_limits gives a backtracking direction
         for lim in limits:
             length = lim.limit(j, length)
         if length < least:
@@ -419,13 +410,19 @@ def _nearest_feasible(
         dist = math.hypot(ex - gx, ey - gy)
         if dist > within:
             return None
-        if segs:
-            thr = length * _BACKTRACK_SIN
-            for ax, ay, e0, e1, _w0, _w1, _b0, _b1, _cw, _par, ee in hist:
-                r0, r1 = ex - ax, ey - ay
-                s = min(max((r0 * e0 + r1 * e1) / ee, 0.0), 1.0)
-                if not _ge_hypot(r0 - s * e0, r1 - s * e1, thr):
-                    return None
+        thr = length * _BACKTRACK_SIN
+        tol = 1e-9 * thr + 1e-300
+        for ax, ay, e0, e1, ee in ending:
+            r0, r1 = ex - ax, ey - ay
+            s = (r0 * e0 + r1 * e1) / ee
+            if s < 0.0:  # the clip to [0, 1] (a zero's sign cannot reach the gap)
+                s = 0.0
+            elif s > 1.0:
+                s = 1.0
+            qx, qy = r0 - s * e0, r1 - s * e1
+            gap = math.hypot(qx, qy)  # numpy's hypot decides when the two could differ
+            if (gap < thr) if abs(gap - thr) > tol else not np.hypot(qx, qy) >= thr:
+                return None
         return j, ex, ey, dist
 
     # A lower bound on how near the goal a direction's end can be (a move in [least, cap]), with a
