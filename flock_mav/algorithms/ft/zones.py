@@ -156,7 +156,10 @@ def choose_destination(
     positions of suspected robots, kept `clearance` away from the path. history: (h, 2, 2) own
     path segments of the last k+1 activations, never crossed again. rest_direction: the direction
     tried first when the robot already sits on its goal (0: Right(r_i), as Algorithm 3). fast: try
-    the straight move first (the best possible when it is feasible at full length; same result).
+    the straight move first (the best possible when it is feasible at full length and max_len is at
+    most the goal's distance, as the callers pass it), then the search's first try direction by
+    direction (_nearest_feasible: the full search's choice, to the bit); fast=False runs the full
+    numpy search alone (the reference the tests compare with).
     """
     gx, gy = float(goal[0] - own[0]), float(goal[1] - own[1])
     aimed = math.hypot(gx, gy) > EPS_M
@@ -172,6 +175,11 @@ def choose_destination(
         if _straight_ok(own, ux, uy, cap, zone, near, clearance, history):
             return Choice(np.array([own[0] + cap * ux, own[1] + cap * uy]), 0)
     dirs = _directions(base)
+    if fast:
+        end = _nearest_feasible(own, dirs, zone, goal, cap, min(floor, cap) * (1 - 1e-9), near, clearance, history,
+                                aimed)
+        if end is not None:
+            return Choice(end, 0)
     room = np.minimum(_zone_limits(dirs, zone), cap)
     if len(history):
         room = np.minimum(room, _history_limits(own, dirs, history))
@@ -279,6 +287,201 @@ def _straight_ok(
     return True
 
 
+def _point_limits(dirs: np.ndarray, w: np.ndarray, clearance: float, cap: float) -> _PointLimits | None:
+    """What _obstacle_limits needs per direction, for the points (`w`: minus own) that could bound a
+    move of at most `cap` (a farther point's limit exceeds cap): None when there are none."""
+    c = clearance
+    dist2 = [wx * wx + wy * wy for wx, wy in w.tolist()]
+    reach2 = (cap + c) ** 2 * (1 + 1e-6)
+    keep = [q for q, d2 in enumerate(dist2) if d2 <= reach2]
+    if not keep:
+        return None
+    return _PointLimits((dirs @ w.T).tolist(), [dist2[q] for q in keep], keep, c**2)
+
+
+@dataclass(slots=True)
+class _PointLimits:
+    """The matrix product of _obstacle_limits (computed whole, as there) and the points kept."""
+
+    proj: list[list[float]]
+    dist2: list[float]
+    keep: list[int]
+    c2: float
+
+    def limit(self, j: int, length: float) -> float:
+        """min(length, direction j's limit), the same IEEE operations as _obstacle_limits."""
+        row, c2 = self.proj[j], self.c2
+        for q, d2 in zip(self.keep, self.dist2, strict=True):
+            proj = row[q]
+            if proj > 0:
+                perp2 = d2 - proj * proj
+                if d2 < c2:
+                    length = min(length, 0.0)
+                elif perp2 < c2:
+                    length = min(length, max(proj - math.sqrt(max(c2 - perp2, 0.0)), 0.0))
+        return length
+
+
+def _nearest_feasible(
+    own: np.ndarray,
+    dirs: np.ndarray,
+    zone: Zone,
+    goal: np.ndarray,
+    cap: float,
+    least: float,
+    near: np.ndarray,
+    clearance: float,
+    history: np.ndarray,
+    aimed: bool,
+) -> np.ndarray | None:
+    """The search's first try (moves of at least `least`, crash clearance kept), direction by
+    direction, nearest-possible first, until no direction left could end nearer the goal: the end
+    the full search picks, or None when no direction passes (the full search then relaxes).
+
+    Scalar twin of _zone_limits, _history_limits, _obstacle_limits and _clear_of_history: the same
+    IEEE operations per direction and segment, numpy's matrix products (computed whole, as there)
+    and numpy's hypot wherever its rounding could differ from math.hypot's.
+    """
+    ox, oy = float(own[0]), float(own[1])
+    gx, gy = float(goal[0]), float(goal[1])
+    dl = dirs.tolist()
+    ndir = len(dl)
+    reach = zone.reach_m
+    bounds = zone.bounds.tolist()
+    dots = (dirs @ zone.normals.T).tolist() if bounds else None
+    segs = history.tolist()
+    if not math.isfinite(ox + oy + gx + gy + sum(v for seg in segs for q in seg for v in q)):
+        return None  # NaN or infinity somewhere: left to the full search
+    edges = [(bx - ax, by - ay) for (ax, ay), (bx, by) in segs]  # as history[:, 1] - history[:, 0]
+    seg_len = np.hypot(*zip(*edges, strict=True)) if segs else None
+    crossing, ending = [], []  # per segment: what the crossing test and the end's clearance use
+    for ((ax, ay), (bx, by)), (e0, e1), sl in zip(segs, edges, seg_len.tolist() if segs else (), strict=True):
+        w0, w1 = ax - ox, ay - oy
+        crossing.append((e0, e1, w0, w1, bx - ox, by - oy, w0 * e1 - w1 * e0, 1e-12 * max(sl, EPS_M)))
+        ending.append((ax, ay, e0, e1, max(e0 * e0 + e1 * e1, EPS_M**2)))
+    backtrack = [(dirs @ along.T).tolist() for along in _backtrack_directions(own, history, seg_len)] if segs else []
+    # _history_vertices less own, as one array (what _obstacle_limits's pts - own gives)
+    away = [(qx - ox, qy - oy) for seg in segs for qx, qy in seg
+            if max(abs(qx - ox), abs(qy - oy)) > _TOUCH_M]
+    limits = [lim for w, c in ((np.array(away) if away else None, _VERTEX_CLEARANCE_M),
+                               (near - own if len(near) else None, clearance))
+              if w is not None and (lim := _point_limits(dirs, w, c, cap)) is not None]
+    tol_t = MIN_MOVE_M / 10
+
+    def evaluate(j: int, within: float) -> tuple[int, float, float, float] | None:
+        """Direction j's end and its distance to the goal, if the first try accepts it and it may
+        end within `within` of the goal."""
+        ux, uy = dl[j]
+        length = reach
+        if dots is not None:
+            for b, d in zip(bounds, dots[j], strict=True):
+                if d > 1e-12 and b / d < length:
+                    length = b / d
+        length = min(length, cap)
+        for e0, e1, w0, w1, b0, b1, cross_we, par in crossing:
+            denom = ux * e1 - uy * e0
+            cross_wu = w0 * uy - w1 * ux
+            if abs(denom) <= par:
+                if abs(cross_wu) <= EPS_M:
+                    ta = w0 * ux + w1 * uy
+                    tb = b0 * ux + b1 * uy
+                    if max(ta, tb) > tol_t:
+                        length = min(length, max(min(ta, tb), 0.0) / 2)
+            else:
+                t = cross_we / denom
+                s = cross_wu / denom
+                if s >= -1e-9 and s <= 1 + 1e-9 and t > tol_t and t / 2 < length:
+                    length = t / 2
+        if length < least:
+            return None
+        if length < cap:  # the zone and the history alone may keep this direction from ending near enough
+            t = min(max(vx * ux + vy * uy, least), length)
+            if math.hypot(vx - t * ux, vy - t * uy) > within:
+                return None
+        if backtrack and any(v > _BACKTRACK_COS for rows in backtrack for v in rows[j]):
+            length = min(length, 0.0)  # what _history_limits gives a backtracking direction
+        for lim in limits:
+            length = lim.limit(j, length)
+        if length < least:
+            return None
+        if not math.isfinite(length):
+            raise OverflowError  # an unbounded zone: left to the full search
+        ex, ey = ox + ux * length, oy + uy * length
+        dist = math.hypot(ex - gx, ey - gy)
+        if dist > within:
+            return None
+        thr = length * _BACKTRACK_SIN
+        tol = 1e-9 * thr + 1e-300
+        for ax, ay, e0, e1, ee in ending:
+            r0, r1 = ex - ax, ey - ay
+            s = (r0 * e0 + r1 * e1) / ee
+            if s < 0.0:  # the clip to [0, 1] (a zero's sign cannot reach the gap)
+                s = 0.0
+            elif s > 1.0:
+                s = 1.0
+            qx, qy = r0 - s * e0, r1 - s * e1
+            gap = math.hypot(qx, qy)  # numpy's hypot decides when the two could differ
+            if (gap < thr) if abs(gap - thr) > tol else not np.hypot(qx, qy) >= thr:
+                return None
+        return j, ex, ey, dist
+
+    # A lower bound on how near the goal a direction's end can be (a move in [least, cap]), with a
+    # slack far above the rounding of the ends and distances: no direction whose bound exceeds the
+    # nearest end found (plus the slack) can be the search's choice.
+    vx, vy = gx - ox, gy - oy
+    slack = 2e-9 * (math.hypot(vx, vy) + cap) + 2e-12 * (1 + abs(ox) + abs(oy) + abs(gx) + abs(gy))
+
+    def bound(j: int) -> float:
+        ux, uy = dl[j]
+        t = min(max(vx * ux + vy * uy, least), cap)
+        return math.hypot(vx - t * ux, vy - t * uy)
+
+    found: list[tuple[int, float, float, float]] = []
+    best = math.inf
+
+    def visit(j: int, lb: float) -> bool:
+        """Evaluate direction j unless its bound `lb` rules it out; False when it does."""
+        nonlocal best
+        within = best * (1 + 1e-9) + slack
+        if lb > within:
+            return False
+        if (hit := evaluate(j, within)) is not None:
+            found.append(hit)
+            best = min(best, hit[3])
+        return True
+
+    try:
+        if aimed:
+            # the bound grows with the angle from the goal's direction and |_OFFSETS| never
+            # decreases: the first direction ruled out rules out the rest; the two horizontals go
+            # in where their bounds put them
+            spare = sorted((bound(j), j) for j in range(len(_OFFSETS), ndir))
+            for j in range(len(_OFFSETS)):
+                lb = bound(j)
+                while spare and spare[0][0] <= lb:
+                    visit(spare[0][1], spare.pop(0)[0])
+                if not visit(j, lb):
+                    break
+            for lb, h in spare:
+                visit(h, lb)
+        else:
+            bounds_all = [bound(j) for j in range(ndir)]
+            for j in sorted(range(ndir), key=bounds_all.__getitem__):
+                if not visit(j, bounds_all[j]):
+                    break
+    except OverflowError:
+        return None
+    if not found:
+        return None
+    close = sorted(f for f in found if f[3] <= best * (1 + 1e-9) + slack)
+    if len(close) > 1:
+        ends = np.array([f[1:3] for f in close])
+        pick = close[int(np.argmin(np.hypot(*(ends - goal).T)))]
+    else:
+        pick = close[0]
+    return np.array([pick[1], pick[2]])
+
+
 _HORIZ = np.array([[1.0, 0.0], [-1.0, 0.0]])
 _HORIZ_REV = _HORIZ[::-1].copy()
 
@@ -367,12 +570,12 @@ def _history_limits(own: np.ndarray, dirs: np.ndarray, segs: np.ndarray) -> np.n
     return t_hist
 
 
-def _le(value: float, limit: float, exact: object) -> bool:
-    """value <= limit, where `value` is math's rounding of a quantity numpy rounds as `exact()`:
-    numpy's own figure decides only when the two could round to different sides of the limit."""
-    if abs(value - limit) > 1e-9 * limit:
+def _le_hypot(dx: float, dy: float, limit: float) -> bool:
+    """np.hypot(dx, dy) <= limit, from math.hypot unless the two could fall on different sides."""
+    value = math.hypot(dx, dy)
+    if abs(value - limit) > 1e-9 * limit + 1e-300:
         return value <= limit
-    return bool(exact() <= limit)
+    return bool(np.hypot(dx, dy) <= limit)
 
 
 def _backtrack_directions(own: np.ndarray, segs: np.ndarray, seg_len: np.ndarray) -> list[np.ndarray]:
@@ -391,16 +594,19 @@ def _backtrack_directions(own: np.ndarray, segs: np.ndarray, seg_len: np.ndarray
         rx, ry = ox - ax, oy - ay
         s_own = min(max((rx * ex + ry * ey) / max(sl * sl, floor2), 0.0), 1.0)
         dx, dy = rx - s_own * ex, ry - s_own * ey
-        if _le(math.hypot(dx, dy), _TOUCH_M, lambda dx=dx, dy=dy: np.hypot(dx, dy)):
+        if _le_hypot(dx, dy, _TOUCH_M):
             for group, (qx, qy) in ((starts, (ax, ay)), (ends, (bx, by))):
                 wx, wy = qx - ox, qy - oy
-                if not _le(math.hypot(wx, wy), EPS_M, lambda wx=wx, wy=wy: np.hypot(wx, wy)):
+                if not _le_hypot(wx, wy, EPS_M):
                     group.append((wx, wy))
     out = []
     for group in (starts, ends):
         if group:
-            away = np.array(group)
-            out.append(away / np.hypot(away[:, 0], away[:, 1])[:, None])
+            unit = []
+            for x, y in group:
+                h = float(np.hypot(x, y))  # the divisor: numpy's rounding, as the array pass had it
+                unit.append((x / h, y / h))
+            out.append(np.array(unit))
     return out
 
 
