@@ -2,7 +2,9 @@
 
 A companion computer hears its autopilot's whole stream but reads a few of its messages; pymavlink's
 decoder (CRC, unpacking, a message object) costs most of a frame's handling, so frames of other ids
-are only counted, by id, never decoded. Framing (where a frame starts and ends) is codec's.
+are only counted, by id, never decoded; those it reads are light messages (light.py: the same field
+values, unpacked by the dialect's struct), pymavlink's only for MAVLink 1 frames and messages with
+string fields. Framing (where a frame starts and ends) is codec's.
 """
 
 from __future__ import annotations
@@ -10,7 +12,7 @@ from __future__ import annotations
 from collections.abc import Collection
 from typing import Any
 
-from flock_mav.protocol import codec
+from flock_mav.protocol import codec, light
 from flock_mav.protocol.dialect import mavlink
 
 
@@ -22,14 +24,17 @@ def msg_id(data: bytes, start: int) -> int:
 
 
 def decode_wanted(parser: Any, data: bytes, wanted: Collection[int]) -> tuple[list[Any], int, list[int]]:
-    """Decode the frames of `data` whose message id is in `wanted`, as codec.decode_datagram does;
-    returns (messages, bad candidates among them, ids of the frames passed over undecoded)."""
+    """Decode the frames of `data` whose message id is in `wanted`, as codec.decode_datagram does (light
+    messages where light.kind has one); returns (messages, bad candidates among them, ids of the frames
+    passed over undecoded)."""
     skipped: list[int] = []
+    kind = light.kind
 
     def unwanted(data: bytes, start: int, total: int) -> object | None:
         mid = msg_id(data, start)
         if mid in wanted:
-            return None
+            k = kind(mid) if data[start] == codec.STX_V2 else None
+            return None if k is None else light.decode_frame(data, start, total, k)
         skipped.append(mid)
         return codec.SKIP
 
