@@ -17,7 +17,7 @@ import contextlib
 import socket
 import time
 from collections import deque
-from collections.abc import Collection, Iterator
+from collections.abc import Collection, Iterator, Mapping
 from typing import Any
 
 from flock_mav.errors import ParameterError
@@ -81,6 +81,23 @@ class CompanionLink:
             self._held.append(frame)
             return
         self._send(frame)
+
+    def send(self, name: str, fields: Mapping[str, Any]) -> None:
+        """Send message `name` as `mav.send(mav.<name>_encode(**fields))` would, byte for byte (the same
+        struct, codec's framing, mav's sequence number and source ids), without pymavlink's message
+        object; messages with string fields go through pymavlink."""
+        mav = self.mav
+        msg = codec.spec(name)
+        try:
+            body = codec.struct_payload(msg, fields)
+        except ValueError:
+            mav.send(getattr(mav, name.lower() + "_encode")(**fields))
+            return
+        frame = codec.frame(msg, body, mav.seq, mav.srcSystem, mav.srcComponent)
+        mav.seq = (mav.seq + 1) % 256
+        mav.total_packets_sent += 1
+        mav.total_bytes_sent += len(frame)
+        self.write(frame)
 
     def _send(self, data: bytes) -> None:
         with contextlib.suppress(OSError):  # the vehicle is not there (yet): UDP drops it, so do we

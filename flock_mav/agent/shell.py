@@ -74,8 +74,10 @@ class AgentProcess:
     def _send(self, out: Outgoing) -> None:
         mav = self.conn.mav
         mav.srcSystem = self.core.sysid or DEFAULT_SYSID
-        msg = getattr(mav, out.name.lower() + "_encode")(**out.fields)
-        mav.send(msg)
+        if isinstance(self.conn, CompanionLink):
+            self.conn.send(out.name, out.fields)  # the same frame, without pymavlink's message object
+        else:
+            mav.send(getattr(mav, out.name.lower() + "_encode")(**out.fields))
 
     def _send_all(self, outs: list[Outgoing]) -> None:
         """Send what the core answered, in one datagram where the link can (CompanionLink.batch)."""

@@ -231,6 +231,34 @@ def payload(msg: MessageSpec, fields: Mapping[str, Any]) -> bytes:
     return rec.tobytes()
 
 
+def struct_payload(msg: MessageSpec, fields: Mapping[str, Any]) -> bytes:
+    """The untruncated payload of `msg` from every field's value by name, packed as pymavlink packs it
+    (the same struct over the values in wire order, array fields by their first elements): the bytes of
+    pymavlink's `<name>_encode(**fields).pack` without its message object. Missing fields: KeyError;
+    messages with string fields (pymavlink encodes them) are not packed here: ValueError."""
+    return msg.struct.pack(*_flat(msg, fields))
+
+
+def _flat(msg: MessageSpec, fields: Mapping[str, Any]) -> list[Any]:
+    out: list[Any] = []
+    for name, n in _wire_lengths(msg.name):
+        if n == 1:
+            out.append(fields[name])
+        else:
+            value = fields[name]
+            out += [value[i] for i in range(n)]  # pymavlink indexes each element (a short list: IndexError)
+    return out
+
+
+@cache
+def _wire_lengths(name: str) -> tuple[tuple[str, int], ...]:
+    """Each wire field of message `name` and its element count."""
+    msg = spec(name)
+    if any(msg.dtype[f].base.kind == "S" for f in msg.wire_fields):
+        raise ValueError(f"{name} has string fields: pymavlink packs those")
+    return tuple((f, msg.dtype[f].shape[0] if msg.dtype[f].shape else 1) for f in msg.wire_fields)
+
+
 def payloads(msg: MessageSpec, records: np.ndarray) -> list[bytes]:
     """Untruncated payloads of a structured array of `msg.dtype` records, one per record."""
     raw = np.ascontiguousarray(records, dtype=msg.dtype).tobytes()
