@@ -1,7 +1,8 @@
 """Where one F_T agent's activation goes: in process (decode, core, F_T step, beliefs, encode) and live.
 
 In process (CPU time, which a loaded machine barely changes): an AgentCore fed FLOCK_SNAPSHOT
-frames of n robots (a 6 m grid, as mission_scale's fleet, drifting a little between Looks), each
+frames of n robots (a 6 m grid, as mission_scale's fleet, drifting a little between Looks) through
+the agent's own link object (its security check, its decoder, its packing; no socket read), each
 phase timed. Live: one `flock-mav agent` process
 driven by this script as its vehicle over UDP, each snapshot answered before the next is sent
 (a lockstep frame's round trip), with the agent's CPU from procfs. The lockstep target (10 sim s
@@ -24,16 +25,19 @@ from typing import Any
 import numpy as np
 
 from flock_mav.agent import cli
+from flock_mav.agent.companion_link import CompanionLink
 from flock_mav.procfs import cpu_s
 from flock_mav.protocol import codec
 from flock_mav.protocol.dialect import parser
+from flock_mav.protocol.identity import AGENT_COMPID
 from flock_mav.protocol.modes import CopterMode
+from flock_mav.protocol.peek import ids_of
 from flock_mav.protocol.snapshot import WireSnapshot, split
 
 SPACING_M = 6.0
 AGENT_ARGS = ["--algorithm", "ft", "--params-json", json.dumps({"d_m": 2 * SPACING_M, "eps_r_m": SPACING_M / 2,
                                                                 "model": "async"}), "--altitude", "10", "--sysid", "1"]
-PHASES = ("decode", "core", "F_T step", "beliefs", "encode")
+PHASES = ("link security", "decode", "core", "F_T step", "beliefs", "encode")
 WARM_UP = 20
 """Activations not timed first (lazy imports, caches, the F_T memory's first k Looks)."""
 
@@ -64,8 +68,8 @@ def in_process(n: int, looks: int) -> dict[str, float]:
     p = argparse.ArgumentParser()
     cli.add_arguments(p)
     core = cli.build_core(p.parse_args(["--connect", "udpout:127.0.0.1:9", *AGENT_ARGS]))
-    dec = parser()
-    for m in codec.decode_datagram(dec, vehicle_frames(codec.Channel(1, 1)))[0]:
+    link = CompanionLink("udpout:127.0.0.1:9", 1, AGENT_COMPID, None, 1, reads=ids_of(core.reads()))
+    for m in link.decode(vehicle_frames(codec.Channel(1, 1))):
         core.receive(m, 0.0)
     t = dict.fromkeys(PHASES, 0.0)
 
@@ -84,15 +88,19 @@ def in_process(n: int, looks: int) -> dict[str, float]:
         if k == WARM_UP:
             t = dict.fromkeys(PHASES, 0.0)
         t0 = time.process_time()
-        msgs = codec.decode_datagram(dec, data)[0]
+        passed = link.security.inbound(data).data
         t1 = time.process_time()
-        out = [o for m in msgs for o in core.receive(m, 0.1 * k)]
+        msgs = link.decode(passed)
         t2 = time.process_time()
+        out = [o for m in msgs for o in core.receive(m, 0.1 * k)]
+        t3 = time.process_time()
         for o in out:
-            getattr(dec, o.name.lower() + "_encode")(**o.fields).pack(dec)
-        t["decode"] += t1 - t0
-        t["core"] += t2 - t1
-        t["encode"] += time.process_time() - t2
+            link.pack(o.name, o.fields)
+        t["link security"] += t1 - t0
+        t["decode"] += t2 - t1
+        t["core"] += t3 - t2
+        t["encode"] += time.process_time() - t3
+    link.close()
     t["core"] -= t["F_T step"] + t["beliefs"]
     return {k: 1000 * v / looks for k, v in t.items()}
 

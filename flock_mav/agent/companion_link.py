@@ -83,21 +83,27 @@ class CompanionLink:
         self._send(frame)
 
     def send(self, name: str, fields: Mapping[str, Any]) -> None:
-        """Send message `name` as `mav.send(mav.<name>_encode(**fields))` would, byte for byte (the same
-        struct, codec's framing, mav's sequence number and source ids), without pymavlink's message
-        object; messages with string fields go through pymavlink."""
+        """Send message `name` as `mav.send(mav.<name>_encode(**fields))` would, byte for byte."""
+        frame = self.pack(name, fields)
+        if frame is not None:
+            self.write(frame)
+
+    def pack(self, name: str, fields: Mapping[str, Any]) -> bytes | None:
+        """The frame of message `name` that `mav.send(mav.<name>_encode(**fields))` would write (the same
+        struct, codec's framing, mav's sequence number and source ids, which it advances), without
+        pymavlink's message object; a message with string fields is sent by pymavlink here (None)."""
         mav = self.mav
         msg = codec.spec(name)
         try:
             body = codec.struct_payload(msg, fields)
         except ValueError:
             mav.send(getattr(mav, name.lower() + "_encode")(**fields))
-            return
+            return None
         frame = codec.frame(msg, body, mav.seq, mav.srcSystem, mav.srcComponent)
         mav.seq = (mav.seq + 1) % 256
         mav.total_packets_sent += 1
         mav.total_bytes_sent += len(frame)
-        self.write(frame)
+        return frame
 
     def _send(self, data: bytes) -> None:
         with contextlib.suppress(OSError):  # the vehicle is not there (yet): UDP drops it, so do we
@@ -136,15 +142,20 @@ class CompanionLink:
             if not self.connected:
                 self.sock.connect(source)  # paired: from now on the kernel drops every other sender
                 self.connected = True
-            if self._reads is None:
-                msgs, bad = codec.decode_datagram(self.mav, verdict.data)
-            else:
-                msgs, bad, skipped = decode_wanted(self.mav, verdict.data, self._reads)
-                for mid in skipped:
-                    self.skipped[mid] = self.skipped.get(mid, 0) + 1
-            self.bad_frames += bad
-            self._inbox.extend(msgs)
+            self._inbox.extend(self.decode(verdict.data))
         return self._inbox.popleft()
+
+    def decode(self, data: bytes) -> list[Any]:
+        """The messages of frames that passed the security layer (only those it reads, if told), counting
+        bad frames and those passed over."""
+        if self._reads is None:
+            msgs, bad = codec.decode_datagram(self.mav, data)
+        else:
+            msgs, bad, skipped = decode_wanted(self.mav, data, self._reads)
+            for mid in skipped:
+                self.skipped[mid] = self.skipped.get(mid, 0) + 1
+        self.bad_frames += bad
+        return msgs
 
     def close(self) -> None:
         """Close the socket."""
