@@ -294,3 +294,43 @@ def test_look_intervals_outside_the_bound_the_k_came_from_are_counted_and_told()
     assert "0.400 s" in warnings[1]["warning"] and "above T_max" in warnings[1]["warning"]
     assert warnings[1]["too_short"] == 1 and warnings[1]["too_long"] == 1
     assert _flying_core().rate_monitor is None  # no bound given: nothing checked
+
+
+def _digest_fed_piece_by_piece(memory):
+    """memory_digest as it was first written (one blake2b update per piece): the digest must not change."""
+    import hashlib
+
+    def feed(h, value):
+        if isinstance(value, np.ndarray):
+            h.update(str(value.shape).encode())
+            h.update(np.ascontiguousarray(value).tobytes())
+        elif hasattr(value, "__dataclass_fields__"):
+            for name in value.__dataclass_fields__:
+                h.update(name.encode())
+                feed(h, getattr(value, name))
+        elif isinstance(value, tuple | list):
+            for x in value:
+                feed(h, x)
+        else:
+            h.update(repr(value).encode())
+
+    h = hashlib.blake2b(digest_size=8)
+    feed(h, memory)
+    return int.from_bytes(h.digest(), "little")
+
+
+def test_memory_digest_is_the_piece_by_piece_digest_for_ft_memories_and_odd_arrays():
+    @dataclass
+    class Inner:
+        a: np.ndarray
+        b: object
+
+    rng = np.random.default_rng(5)
+    m = rng.normal(size=(4, 3))
+    odd = [m.T, m[::2], np.asfortranarray(m), np.float64(2.5), np.array(3.0), np.zeros((0, 2)), m[:, 1],
+           np.arange(6, dtype=np.int32).reshape(2, 3)[:, ::-1]]
+    cases = [Inner(a, [None, 1, (2.0, a)]) for a in odd] + [tuple(odd), [Inner(m, Inner(m.T, "x"))]]
+    ft = algorithms.get("ft")
+    cases.append(ft.initial_memory(ft.Params()))
+    for memory in cases:
+        assert memory_digest(memory) == _digest_fed_piece_by_piece(memory)

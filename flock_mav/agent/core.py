@@ -544,7 +544,7 @@ class AgentCore:
         try:
             result = self.algorithm.step(snapshot, self.memory, self.params)
             dest = np.asarray(result.destination, dtype=np.float64)
-            if dest.shape != (2,) or not np.isfinite(dest).all():
+            if dest.shape != (2,) or not (math.isfinite(dest[0]) and math.isfinite(dest[1])):
                 raise ValueError(f"non-finite destination {dest!r}")
         except Exception:  # an algorithm fault must not take the vehicle's agent down; hold instead
             self.stats.step_errors += 1
@@ -557,20 +557,21 @@ class AgentCore:
         self.last_report = result.report
         self._last_own = snapshot.own
         self.last_destination = dest
-        north, east = thesis_to_ned(dest)
+        east, north = dest.tolist()  # thesis x east, y north (frames.thesis_to_ned, without an array)
         out = [Outgoing("SET_POSITION_TARGET_LOCAL_NED", {
             "time_boot_ms": time_boot_ms, "target_system": self.sysid, "target_component": AUTOPILOT_COMPID,
             "coordinate_frame": MAV_FRAME_LOCAL_NED, "type_mask": POSITION_ONLY_TYPE_MASK,
-            "x": float(north), "y": float(east), "z": -self.config.altitude_m,
+            "x": north, "y": east, "z": -self.config.altitude_m,
             "vx": 0.0, "vy": 0.0, "vz": 0.0, "afx": 0.0, "afy": 0.0, "afz": 0.0, "yaw": 0.0, "yaw_rate": 0.0})]
         self.stats.setpoints += 1
-        out.extend(self._beliefs(snapshot_id, time_boot_ms, snapshot, dest, result.report))
+        out.extend(self._beliefs(snapshot_id, time_boot_ms, snapshot, (north, east), result.report))
         self._answered_id, self._answer = snapshot_id, out
         self._corrupt_if_due()
         return out
 
-    def _beliefs(self, snapshot_id: int, time_boot_ms: int, snapshot: Snapshot, dest: np.ndarray,
+    def _beliefs(self, snapshot_id: int, time_boot_ms: int, snapshot: Snapshot, dest_ne: tuple[float, float],
                  report: Report | None) -> list[Outgoing]:
+        """FLOCK_AGENT_BELIEF (and FLOCK_AGENT_SUSPECTED parts) of one activation; points in NED."""
         nan = float("nan")
         flags = 0
         rank, count = 0, 0
@@ -588,24 +589,26 @@ class AgentCore:
                     if rank == 0:
                         flags |= BELIEF_IS_LEADER
             if report.leader is not None:
-                n, e = thesis_to_ned(np.asarray(report.leader, dtype=np.float64))
-                leader_ne = (float(n), float(e))
+                e, n = np.asarray(report.leader, dtype=np.float64).tolist()
+                leader_ne = (n, e)
                 flags |= BELIEF_HAS_LEADER
             if report.target is not None:
-                n, e = thesis_to_ned(np.asarray(report.target, dtype=np.float64))
-                target_ne = (float(n), float(e))
+                e, n = np.asarray(report.target, dtype=np.float64).tolist()
+                target_ne = (n, e)
                 flags |= BELIEF_HAS_TARGET
             if report.suspected is not None:
                 suspected = np.asarray(report.suspected, dtype=np.float64).reshape(-1, 2)
-        dn, de = thesis_to_ned(dest)
+        dn, de = dest_ne
         out = [Outgoing("FLOCK_AGENT_BELIEF", {
             "memory_digest": memory_digest(self.memory), "time_boot_ms": time_boot_ms,
             "snapshot_id": snapshot_id, "activation_count": self.stats.activations,
             "leader_x": leader_ne[0], "leader_y": leader_ne[1], "target_x": target_ne[0], "target_y": target_ne[1],
-            "destination_x": float(dn), "destination_y": float(de), "rank": rank, "robot_count": count,
+            "destination_x": dn, "destination_y": de, "rank": rank, "robot_count": count,
             "suspected_count": len(suspected), "flags": flags})]
+        if not len(suspected):
+            return out
         ned = thesis_to_ned(suspected).reshape(-1, 2)
-        parts = max(1, math.ceil(len(ned) / SUSPECTED_PER_PART)) if len(ned) else 0
+        parts = max(1, math.ceil(len(ned) / SUSPECTED_PER_PART))
         for i in range(parts):
             chunk = ned[i * SUSPECTED_PER_PART:(i + 1) * SUSPECTED_PER_PART]
             xs = [float(v) for v in chunk[:, 0]] + [0.0] * (SUSPECTED_PER_PART - len(chunk))
@@ -640,21 +643,23 @@ def memory_digest(memory: Any) -> int:
     """A 64-bit digest of an algorithm memory (0 for none), so logs can show when memories differ."""
     if memory is None:
         return 0
-    h = hashlib.blake2b(digest_size=8)
-    _feed(h, memory)
-    return int.from_bytes(h.digest(), "little")
+    parts: list[bytes] = []
+    _feed(parts, memory)
+    # one call over the parts joined: the digest of a stream does not depend on how it was fed
+    return int.from_bytes(hashlib.blake2b(b"".join(parts), digest_size=8).digest(), "little")
 
 
-def _feed(h: Any, value: Any) -> None:
+def _feed(parts: list[bytes], value: Any) -> None:
+    """Append the bytes that stand for `value` (arrays by shape and contents, dataclasses field by field)."""
     if isinstance(value, np.ndarray):
-        h.update(str(value.shape).encode())
-        h.update(np.ascontiguousarray(value).tobytes())
+        parts.append(str(value.shape).encode())
+        parts.append(value.tobytes())  # C order, as the contiguous copy's bytes
     elif hasattr(value, "__dataclass_fields__"):
         for name in value.__dataclass_fields__:
-            h.update(name.encode())
-            _feed(h, getattr(value, name))
+            parts.append(name.encode())
+            _feed(parts, getattr(value, name))
     elif isinstance(value, tuple | list):
         for x in value:
-            _feed(h, x)
+            _feed(parts, x)
     else:
-        h.update(repr(value).encode())
+        parts.append(repr(value).encode())

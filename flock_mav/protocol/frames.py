@@ -15,6 +15,8 @@ import numpy as np
 def ned_to_thesis(ned: np.ndarray) -> np.ndarray:
     """(..., 2 or 3) north, east[, down] -> (..., 2) thesis x east, y north."""
     ned = np.asarray(ned, dtype=np.float64)
+    if ned.ndim and ned.shape[-1] in (2, 3):
+        return ned[..., 1::-1].copy()  # columns east, north: one copy instead of np.stack's Python layers
     return np.stack((ned[..., 1], ned[..., 0]), axis=-1)
 
 
@@ -22,6 +24,8 @@ def thesis_to_ned(xy: np.ndarray, down_m: float | np.ndarray | None = None) -> n
     """(..., 2) thesis x east, y north -> (..., 2) north, east, or (..., 3) with `down_m` added."""
     xy = np.asarray(xy, dtype=np.float64)
     if down_m is None:
+        if xy.ndim and xy.shape[-1] == 2:
+            return xy[..., ::-1].copy()
         return np.stack((xy[..., 1], xy[..., 0]), axis=-1)
     down = np.broadcast_to(np.asarray(down_m, dtype=np.float64), xy.shape[:-1])
     return np.stack((xy[..., 1], xy[..., 0], down), axis=-1)

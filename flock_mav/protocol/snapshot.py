@@ -126,12 +126,16 @@ class Assembler:
 
     def _finish(self, sid: int, head: tuple[int, int, int, int, float, float, float]) -> WireSnapshot:
         time_ms, robots, obstacles, parts = head[:4]
-        chunks = []
+        xs: list[float] = []
+        ys: list[float] = []
+        zs: list[float] = []
         for i in range(parts):
             m = self._parts[i]
             c = int(m.count)
-            chunks.append(np.column_stack((m.x[:c], m.y[:c], m.z[:c])).astype(np.float64))
-        entries = np.concatenate(chunks) if chunks else np.zeros((0, 3))
+            xs += m.x[:c]
+            ys += m.y[:c]
+            zs += m.z[:c]
+        entries = np.ascontiguousarray(np.array((xs, ys, zs), dtype=np.float64).T)  # one array, not one per part
         self._id, self._head, self._parts = None, None, {}
         self._last_done = sid
         self.completed += 1
