@@ -15,24 +15,26 @@ activation for agents and simulator together.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import socket
 import subprocess
 import sys
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from flock_mav.agent import cli
 from flock_mav.agent.companion_link import CompanionLink
-from flock_mav.procfs import cpu_s
 from flock_mav.protocol import codec
 from flock_mav.protocol.dialect import parser
 from flock_mav.protocol.identity import AGENT_COMPID
 from flock_mav.protocol.modes import CopterMode
 from flock_mav.protocol.peek import ids_of
 from flock_mav.protocol.snapshot import WireSnapshot, split
+from sim_vehicle.scheduler import free_mean_interval_s
 
 SPACING_M = 6.0
 AGENT_ARGS = ["--algorithm", "ft", "--params-json", json.dumps({"d_m": 2 * SPACING_M, "eps_r_m": SPACING_M / 2,
@@ -61,6 +63,16 @@ def snapshots(n: int, looks: int) -> list[bytes]:
                             np.zeros((0, 3)))
         out.append(b"".join(ch.pack_payload(spec, r.tobytes()) for r in split(snap)))
     return out
+
+
+def task_cpu_s(pid: int) -> float:
+    """CPU seconds of every thread of `pid` from /proc/PID/task/*/schedstat (nanoseconds on a CPU: finer
+    than procfs's clock ticks, which a 20 s idle run at 0.1 % of a core would count in two)."""
+    total = 0
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        with contextlib.suppress(OSError):
+            total += int((task / "schedstat").read_text().split()[0])
+    return total / 1e9
 
 
 def in_process(n: int, looks: int) -> dict[str, float]:
@@ -120,7 +132,7 @@ def live(n: int, looks: int) -> dict[str, float]:
         c0 = 0.0
         for k, d in enumerate(snapshots(n, WARM_UP + looks)):
             if k == WARM_UP:
-                c0 = cpu_s(agent.pid)
+                c0 = task_cpu_s(agent.pid)
             t0 = time.perf_counter()
             sock.sendto(d, peer)
             while not any(m.get_type() == "SET_POSITION_TARGET_LOCAL_NED"
@@ -128,7 +140,7 @@ def live(n: int, looks: int) -> dict[str, float]:
                 pass
             if k >= WARM_UP:
                 rtts.append(time.perf_counter() - t0)
-        cpu = cpu_s(agent.pid) - c0
+        cpu = task_cpu_s(agent.pid) - c0
     finally:
         agent.terminate()
         agent.wait(10)
@@ -138,12 +150,67 @@ def live(n: int, looks: int) -> dict[str, float]:
             "rtt_p90_ms": float(np.percentile(r, 90))}
 
 
+IDLE_STREAMS = (("HEARTBEAT", 1.0), ("LOCAL_POSITION_NED", 4.0), ("SYSTEM_TIME", 1.0), ("HOME_POSITION", 0.2))
+"""What the simulator's companion link still streams (Hz) once the agent turned the rest off
+(sim_vehicle/telemetry.py): an agent that is never activated hears only these."""
+FRAME_S = 0.02
+"""The simulator's frame (50 Hz): the messages due in one frame leave in one datagram."""
+
+
+def idle(seconds: float, extra: list[str] | None = None) -> dict[str, float]:
+    """One agent process, flying but never activated, hearing IDLE_STREAMS: its CPU, as a share of a core."""
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.settimeout(10.0)
+    agent = subprocess.Popen([sys.executable, "-m", "flock_mav.agent", "--connect",
+                              f"udpout:127.0.0.1:{sock.getsockname()[1]}", *AGENT_ARGS, *(extra or [])],
+                             stdout=subprocess.DEVNULL)
+    try:
+        ch = codec.Channel(1, 1)
+        _, peer = sock.recvfrom(65535)
+        sock.setblocking(False)
+        due = {name: 0.0 for name, _ in IDLE_STREAMS}
+        t0 = time.monotonic()
+        c0, frame, sent = task_cpu_s(agent.pid), 0, 0
+        while time.monotonic() - t0 < seconds:
+            now_ms = 1000 + round(1000 * frame * FRAME_S)
+            out = b""
+            for name, hz in IDLE_STREAMS:
+                if frame * FRAME_S >= due[name]:
+                    due[name] += 1.0 / hz
+                    out += (vehicle_frames(ch) if name == "HEARTBEAT" else
+                            ch.pack(name, time_boot_ms=now_ms, z=-10.0) if name == "LOCAL_POSITION_NED" else
+                            ch.pack(name, time_boot_ms=now_ms) if name == "SYSTEM_TIME" else ch.pack(name))
+                    sent += 1
+            if out:
+                sock.sendto(out, peer)
+            with contextlib.suppress(BlockingIOError):
+                while True:
+                    sock.recvfrom(65535)  # its HEARTBEATs and stream commands
+            frame += 1
+            time.sleep(max(0.0, t0 + frame * FRAME_S - time.monotonic()))
+        wall = time.monotonic() - t0
+        cpu = task_cpu_s(agent.pid) - c0
+    finally:
+        agent.terminate()
+        agent.wait(10)
+        sock.close()
+    return {"cpu_share": cpu / wall, "messages_per_s": sent / wall}
+
+
 def main() -> None:
     """One line per size: the phases in process, then the live process's figures."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--sizes", default="20,30,100")
     p.add_argument("--looks", type=int, default=300)
+    p.add_argument("--idle-seconds", type=float, default=20.0, help="the idle agent's measurement (0: none)")
     args = p.parse_args()
+    if args.idle_seconds > 0:
+        r = idle(args.idle_seconds)
+        print(f"idle agent (flying, never activated, {r['messages_per_s']:.1f} messages/s heard): CPU "
+              f"{100 * r['cpu_share']:.3f} % of a core (the 1 % target leaves "
+              f"{1000 * (0.01 - r['cpu_share']) * free_mean_interval_s(0.1, 0.1, FRAME_S):.3f} ms per activation "
+              "at 9.09 a second)", flush=True)
     for n in (int(x) for x in args.sizes.split(",")):
         ph = in_process(n, args.looks)
         lv = live(n, args.looks)
