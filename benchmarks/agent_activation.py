@@ -117,8 +117,9 @@ def in_process(n: int, looks: int) -> dict[str, float]:
     return {k: 1000 * v / looks for k, v in t.items()}
 
 
-def live(n: int, looks: int) -> dict[str, float]:
-    """One agent process, each snapshot answered before the next: its CPU per activation and the round trip."""
+def live(n: int, looks: int, gap_s: float = 0.0) -> dict[str, float]:
+    """One agent process, each snapshot answered before the next (and `gap_s` after that answer): its CPU
+    per activation and the round trip."""
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", 0))
     sock.settimeout(10.0)
@@ -140,6 +141,8 @@ def live(n: int, looks: int) -> dict[str, float]:
                 pass
             if k >= WARM_UP:
                 rtts.append(time.perf_counter() - t0)
+            if gap_s:
+                time.sleep(gap_s)
         cpu = task_cpu_s(agent.pid) - c0
     finally:
         agent.terminate()
@@ -155,6 +158,8 @@ IDLE_STREAMS = (("HEARTBEAT", 1.0), ("LOCAL_POSITION_NED", 4.0), ("SYSTEM_TIME",
 (sim_vehicle/telemetry.py): an agent that is never activated hears only these."""
 FRAME_S = 0.02
 """The simulator's frame (50 Hz): the messages due in one frame leave in one datagram."""
+ASKED_S = free_mean_interval_s(0.1, 0.1, FRAME_S)
+"""The free schedule's mean Look interval at 10 Hz, jitter 0.1 (110 ms: mission_scale's)."""
 
 
 def idle(seconds: float, extra: list[str] | None = None) -> dict[str, float]:
@@ -204,20 +209,27 @@ def main() -> None:
     p.add_argument("--sizes", default="20,30,100")
     p.add_argument("--looks", type=int, default=300)
     p.add_argument("--idle-seconds", type=float, default=20.0, help="the idle agent's measurement (0: none)")
+    p.add_argument("--spaced-looks", type=int, default=100, help="Looks of the live run spaced as a mission's "
+                   "(one every ASKED_S, the agent asleep between them), at the first size (0: none)")
     args = p.parse_args()
     if args.idle_seconds > 0:
         r = idle(args.idle_seconds)
         print(f"idle agent (flying, never activated, {r['messages_per_s']:.1f} messages/s heard): CPU "
               f"{100 * r['cpu_share']:.3f} % of a core (the 1 % target leaves "
-              f"{1000 * (0.01 - r['cpu_share']) * free_mean_interval_s(0.1, 0.1, FRAME_S):.3f} ms per activation "
+              f"{1000 * (0.01 - r['cpu_share']) * ASKED_S:.3f} ms per activation "
               "at 9.09 a second)", flush=True)
-    for n in (int(x) for x in args.sizes.split(",")):
+    sizes = [int(x) for x in args.sizes.split(",")]
+    for n in sizes:
         ph = in_process(n, args.looks)
         lv = live(n, args.looks)
         print(f"n = {n:>3}: in process {sum(ph.values()):.3f} ms per activation ("
               + ", ".join(f"{k} {v:.3f}" for k, v in ph.items())
               + f"); live process: CPU {lv['cpu_ms']:.3f} ms per activation, round trip median "
               f"{lv['rtt_median_ms']:.3f} ms, p90 {lv['rtt_p90_ms']:.3f} ms", flush=True)
+        if args.spaced_looks and n == sizes[0]:
+            sp = live(n, args.spaced_looks, ASKED_S)
+            print(f"n = {n:>3}, live, one snapshot every {1000 * ASKED_S:.0f} ms (a mission's pace, the agent asleep "
+                  f"between): CPU {sp['cpu_ms']:.3f} ms per activation (back to back: {lv['cpu_ms']:.3f})", flush=True)
 
 
 if __name__ == "__main__":
