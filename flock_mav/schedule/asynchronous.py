@@ -18,6 +18,8 @@ from flock_mav.schedule.events import LOOK, MOVE, ScheduleEvent
 from flock_mav.schedule.kbound import LookLedger
 
 _NAN = float("nan")
+_NEG_INF = float("-inf")
+_POS_INF = float("inf")
 _event = ScheduleEvent._make
 
 SLOW_FACTOR = 1e3
@@ -49,6 +51,7 @@ class AsyncScheduler:
         self._ledger = LookLedger(n, k)
         self._k = k
         self._means = (mean_wait, mean_compute, mean_move)
+        self._compute_mean = mean_compute * (20.0 if self._kind == "long-compute" else 1.0)
         self._stop_p = stop_probability
         self._speed = np.exp(rng.uniform(0.0, np.log(max(speed_spread, 1.0)), size=n)).tolist()
         self._groups: list[list[int]] = self._make_groups(n)
@@ -141,48 +144,64 @@ class AsyncScheduler:
             heapq.heappush(self._blocked_heap, item)
 
     def next_event(self) -> ScheduleEvent | None:
+        if self._out:
+            return self._out.pop(0)
         heap, ledger, groups, tokens = self._heap, self._ledger, self._groups, self._token
-        while not self._out:
+        thr, order = ledger.thr, ledger._order
+        pop = heapq.heappop
+        while True:
             if not heap:
                 return None
-            t, _, g, kind, token = heapq.heappop(heap)
+            t, _, g, kind, token = pop(heap)
             members = groups[g]
             if token != tokens[g] or not members:
                 continue
-            wait, compute, move = self._means
             single = len(members) == 1  # then the one event is returned at once, never held in _out
             if kind == LOOK:
-                if not (ledger.may_look(members[0]) if single else all(ledger.may_look(r) for r in members)):
+                if single:
+                    r = members[0]
+                    key = thr[r]
+                    if key != _NEG_INF:  # else fewer than k Looks: always allowed
+                        oldest = _POS_INF
+                        for i, last in order.items():  # the k-bound: LookLedger.may_look inlined
+                            if i != r:
+                                oldest = last
+                                break
+                        if key > oldest:
+                            self._blocked.add(g)
+                            heapq.heappush(self._blocked_heap, (key, g))
+                            continue
+                elif not all(ledger.may_look(r) for r in members):
                     self._block(g)
                     continue
-                oldest = ledger.oldest()
-                ledger.record(members, t)
+                oldest = next(iter(order.values()), _POS_INF)
                 if single:
-                    ev = _event((t, LOOK, members[0], _NAN, 1.0))
+                    ledger.record_one(r, t)
+                    ev = _event((t, LOOK, r, _NAN, 1.0))
                 else:
+                    ledger.record(members, t)
                     self._out = [_event((t, LOOK, r, _NAN, 1.0)) for r in members]
-                factor = 20.0 if self._kind == "long-compute" else 1.0
-                self._push(t + self._draw(compute * factor, g), g, MOVE)
+                self._push(t + self._draw(self._compute_mean, g), g, MOVE)
                 if self._kind == "burst" and members[0] == self._burst[0]:
                     robot, done = self._burst
                     self._burst = (robot, done + 1)
                     if done + 1 >= self._k:
                         self._next_burster()
                         self._reschedule_waits(t)
-                if ledger.oldest() != oldest:
+                if next(iter(order.values()), _POS_INF) != oldest:
                     self._unblock(t)
             else:
-                t_end = t + self._draw(move, g)
+                t_end = t + self._draw(self._means[2], g)
                 self._ready_at[g] = t_end
                 fraction = self._fraction()
                 if single:
                     ev = _event((t, MOVE, members[0], t_end, fraction))
                 else:
                     self._out = [_event((t, MOVE, r, t_end, fraction)) for r in members]
-                self._push(t_end + self._draw(wait, g), g, LOOK)
+                self._push(t_end + self._draw(self._means[0], g), g, LOOK)
             if single:
                 return ev
-        return self._out.pop(0)
+            return self._out.pop(0)
 
     def _reschedule_waits(self, t: float) -> None:
         """Burst handover: pull the new burster's pending Look forward."""

@@ -13,6 +13,9 @@ from collections.abc import Iterable
 
 from flock_mav.errors import ParameterError
 
+NEG_INF = float("-inf")
+POS_INF = float("inf")
+
 
 class LookLedger:
     """Remembers recent Looks and answers "may robot j Look now without breaking the k-bound?"."""
@@ -24,39 +27,48 @@ class LookLedger:
             raise ParameterError("k", "must be >= 1", k)
         self.k = k
         self._recent: list[deque[float]] = [deque(maxlen=k) for _ in range(n)]
+        self.thr: list[float] = [NEG_INF] * n
+        """Each robot's `threshold`, kept as a list (the ASYNC schedule reads it per Look)."""
         # live robots, oldest last-Look first; a robot that never looked counts as looking at -inf
-        self._order: OrderedDict[int, float] = OrderedDict((i, float("-inf")) for i in range(n))
+        self._order: OrderedDict[int, float] = OrderedDict((i, NEG_INF) for i in range(n))
 
-    def _oldest_other(self, j: int) -> float:
-        it = iter(self._order.items())
-        for i, t in it:
+    def oldest_other(self, j: int) -> float:
+        """Last-Look time of the live robot other than j that looked longest ago (inf if none)."""
+        for i, t in self._order.items():
             if i != j:
                 return t
-        return float("inf")
+        return POS_INF
 
     def oldest(self) -> float:
         """Last-Look time of the live robot that looked longest ago (-inf if one never looked)."""
         for t in self._order.values():
             return t
-        return float("inf")
+        return POS_INF
 
     def threshold(self, j: int) -> float:
         """j may Look once the oldest other robot's last Look is at or after this time."""
-        recent = self._recent[j]
-        return recent[0] if len(recent) == self.k else float("-inf")
+        return self.thr[j]
 
     def may_look(self, j: int) -> bool:
         """True when one more Look of j keeps every live robot's current interval at <= k Looks of j."""
-        recent = self._recent[j]
-        return len(recent) < self.k or recent[0] <= self._oldest_other(j)
+        thr = self.thr[j]  # -inf while j has fewer than k Looks
+        return thr == NEG_INF or thr <= self.oldest_other(j)
 
     def record(self, robots: Iterable[int], t: float) -> None:
         """Record that `robots` Looked at instant t (all of them together)."""
         for j in robots:
-            self._recent[j].append(t)
-            if j in self._order:
-                self._order[j] = t
-                self._order.move_to_end(j)
+            self.record_one(j, t)
+
+    def record_one(self, j: int, t: float) -> None:
+        """Record that robot j Looked at instant t."""
+        recent = self._recent[j]
+        recent.append(t)
+        if len(recent) == self.k:
+            self.thr[j] = recent[0]
+        order = self._order
+        if j in order:
+            order[j] = t
+            order.move_to_end(j)
 
     def retire(self, j: int) -> None:
         """Robot j crashed: it no longer bounds the others."""
@@ -148,17 +160,22 @@ class RealizedK:
         members = list(dict.fromkeys(self._group))
         b1, r1, b2 = self._top
         c = worst + 1
+        # each member's c-th latest group counting its open Look; the largest two, by robot
+        o1, q1, o2 = 0, -1, 0
+        for j in members:
+            hj = self._hist[j]
+            v = self._groups + 1 if c == 1 else (hj[-(c - 1)] if len(hj) >= c - 1 else 0)
+            if v > o1:
+                o1, q1, o2 = v, j, o1
+            elif v > o2:
+                o2 = v
         for i in members:
             h = self._hist[i]
             if not self._first and not h:
                 continue
             prev = h[-1] if h else 0
             # the largest c-th latest group of another robot, the open group's Looks included
-            m = b1 if r1 != i else b2
-            for j in members:
-                if j != i:
-                    hj = self._hist[j]
-                    m = max(m, self._groups + 1 if c == 1 else (hj[-(c - 1)] if len(hj) >= c - 1 else 0))
+            m = max(b1 if r1 != i else b2, o1 if q1 != i else o2)
             if m > prev:
                 worst = max(worst, self._recount(i, prev, members))
         return worst
