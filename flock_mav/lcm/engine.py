@@ -72,6 +72,7 @@ class _World:
         self.moving = np.zeros(n, dtype=bool)
         self.speed = np.zeros(n)
         self._buf = np.empty(n)
+        self._col = self._buf[:, None]
         self._at_t = math.nan
         self._at: np.ndarray = self.pos
         self.version = 0
@@ -88,7 +89,7 @@ class _World:
         np.subtract(t, self.t0, out=buf)
         np.maximum(buf, 0.0, out=buf)
         np.minimum(buf, self.dur, out=buf)  # the clip to [0, dur], as np.clip computes it
-        out = self.vel * buf[:, None]
+        out = self.vel * self._col
         out += self.pos
         self._at_t, self._at = t, out
         return out
@@ -440,6 +441,7 @@ class _Run:
         self.delta_m = cfg.delta_m
         self._sorted_version: tuple[int, float | None] = (-1, None)
         self._order = np.lexsort((start[:, 1], start[:, 0]))
+        self._points = self.world.pos.take(self._order, axis=0)
 
     # -- time and faults -------------------------------------------------------------------------
     def _advance(self, t: float) -> None:
@@ -518,21 +520,21 @@ class _Run:
     def _sorted(self, now: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Lexicographic (x, y) order of `now` and the points in it, updated from the previous order:
         between two Looks few robots pass one another, and a strictly increasing x makes the order
-        the lexsort's."""
+        the lexsort's. Kept until the next change of motion (or, while anyone moves, of time)."""
         w = self.world
-        order = self._order
-        points = now[order]
         key = (w.version, t if w.n_moving else None)
         if key == self._sorted_version:
-            return order, points
+            return self._order, self._points
+        order = self._order
+        points = now.take(order, axis=0)  # what now[order] gives, without fancy indexing's overhead
         xs = points[:, 0]
-        if len(xs) > 1 and not (xs[1:] > xs[:-1]).all():
+        if len(xs) > 1 and np.count_nonzero(xs[1:] <= xs[:-1]):
             perm = np.argsort(xs, kind="stable")
-            order, xs = order[perm], xs[perm]
-            if not (xs[1:] > xs[:-1]).all():  # equal x: y decides, as in the lexsort
+            order, xs = order.take(perm), xs.take(perm)
+            if np.count_nonzero(xs[1:] <= xs[:-1]):  # equal x: y decides, as in the lexsort
                 order = np.lexsort((now[:, 1], now[:, 0]))
-            points = now[order]
-        self._order = order
+            points = now.take(order, axis=0)
+        self._order, self._points = order, points
         self._sorted_version = key
         return order, points
 
