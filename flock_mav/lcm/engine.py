@@ -674,6 +674,9 @@ class _Run:
             last_look_t: float | None = None
             next_event, crashed, crash_at_a = self.scheduler.next_event, self.crashed, self.crash_at_a
             budget = cfg.activations
+            ends = self.move_ends
+            # nothing but Move ends to apply: `_advance`'s first check inlined
+            plain = not (self.sep_on or self.crash_at_t or self.corrupt_starts)
             while True:
                 ev = next_event()
                 if ev is None:
@@ -682,7 +685,10 @@ class _Run:
                 look = kind == LOOK
                 if look and self.total_looks >= budget and not (rounds and t == last_look_t):
                     break
-                self._advance(t)
+                if plain and (not ends or ends[0][0] > t):
+                    self.t = max(self.t, t)
+                else:
+                    self._advance(t)
                 if look:
                     last_look_t = t
                     if crash_at_a:

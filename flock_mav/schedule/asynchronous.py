@@ -134,7 +134,8 @@ class AsyncScheduler:
             members = self._groups[g]
             if not members:
                 self._blocked.discard(g)
-            elif all(self._ledger.may_look(r) for r in members):
+            elif (self._ledger.may_look(members[0]) if len(members) == 1
+                  else all(self._ledger.may_look(r) for r in members)):
                 self._blocked.discard(g)
                 # strictly after t: a Look at the same instant would share i's interval end
                 self._push(math.nextafter(t, math.inf), g, LOOK)
@@ -144,11 +145,13 @@ class AsyncScheduler:
             heapq.heappush(self._blocked_heap, item)
 
     def next_event(self) -> ScheduleEvent | None:
+        # `_push`, `_draw` and LookLedger.may_look are inlined here: this runs twice per activation
         if self._out:
             return self._out.pop(0)
         heap, ledger, groups, tokens = self._heap, self._ledger, self._groups, self._token
-        thr, order = ledger.thr, ledger._order
-        pop = heapq.heappop
+        thr, order, factors = ledger.thr, ledger._order, self._factor
+        pop, push = heapq.heappop, heapq.heappush
+        burst = self._kind == "burst"
         while True:
             if not heap:
                 return None
@@ -163,13 +166,13 @@ class AsyncScheduler:
                     key = thr[r]
                     if key != _NEG_INF:  # else fewer than k Looks: always allowed
                         oldest = _POS_INF
-                        for i, last in order.items():  # the k-bound: LookLedger.may_look inlined
+                        for i, last in order.items():
                             if i != r:
                                 oldest = last
                                 break
                         if key > oldest:
                             self._blocked.add(g)
-                            heapq.heappush(self._blocked_heap, (key, g))
+                            push(self._blocked_heap, (key, g))
                             continue
                 elif not all(ledger.may_look(r) for r in members):
                     self._block(g)
@@ -181,8 +184,17 @@ class AsyncScheduler:
                 else:
                     ledger.record(members, t)
                     self._out = [_event((t, LOOK, r, _NAN, 1.0)) for r in members]
-                self._push(t + self._draw(self._compute_mean, g), g, MOVE)
-                if self._kind == "burst" and members[0] == self._burst[0]:
+                i = self._exp_i
+                if i >= len(self._exp):
+                    self._exp = self._rng.exponential(1.0, size=4096).tolist()
+                    i = 0
+                self._exp_i = i + 1
+                x = self._exp[i] * self._compute_mean
+                x = (x if x > 1e-6 else 1e-6) * (self._wait_factor(g) if burst else factors[g])
+                self._seq += 1
+                tokens[g] += 1
+                push(heap, (t + x, self._seq, g, MOVE, tokens[g]))
+                if burst and members[0] == self._burst[0]:
                     robot, done = self._burst
                     self._burst = (robot, done + 1)
                     if done + 1 >= self._k:
@@ -198,7 +210,16 @@ class AsyncScheduler:
                     ev = _event((t, MOVE, members[0], t_end, fraction))
                 else:
                     self._out = [_event((t, MOVE, r, t_end, fraction)) for r in members]
-                self._push(t_end + self._draw(self._means[0], g), g, LOOK)
+                i = self._exp_i
+                if i >= len(self._exp):
+                    self._exp = self._rng.exponential(1.0, size=4096).tolist()
+                    i = 0
+                self._exp_i = i + 1
+                x = self._exp[i] * self._means[0]
+                x = (x if x > 1e-6 else 1e-6) * (self._wait_factor(g) if burst else factors[g])
+                self._seq += 1
+                tokens[g] += 1
+                push(heap, (t_end + x, self._seq, g, LOOK, tokens[g]))
             if single:
                 return ev
             return self._out.pop(0)
