@@ -466,9 +466,7 @@ class _Run:
             self.sep.advance(nxt)
             self.t = max(self.t, nxt)
             if kind == "end":
-                t_end, r, seq = heapq.heappop(self.move_ends)
-                if seq == self.move_seq[r] and self.phase[r] == MOVING and not self.crashed[r]:
-                    self._end_move(r, t_end)
+                self._end_due(heapq.heappop(self.move_ends))
             elif kind == "crash":
                 t_c, r = self.crash_at_t.pop(0)
                 self._crash(r, t_c)
@@ -505,6 +503,13 @@ class _Run:
         self.counts["corruptions"] += 1
         if self.tracing:
             self.sink.emit({"t": t, "event": "corrupt", "robot": r, "case": case})
+
+    def _end_due(self, end: tuple[float, int, int]) -> None:
+        """A Move end popped from `move_ends`: time moves on to it; the Move ends unless superseded."""
+        t_end, r, seq = end
+        self.t = max(self.t, t_end)
+        if seq == self.move_seq[r] and self.phase[r] == MOVING and not self.crashed[r]:
+            self._end_move(r, t_end)
 
     def _end_move(self, r: int, t: float) -> None:
         w = self.world
@@ -685,7 +690,9 @@ class _Run:
                 look = kind == LOOK
                 if look and self.total_looks >= budget and not (rounds and t == last_look_t):
                     break
-                if plain and (not ends or ends[0][0] > t):
+                if plain:
+                    while ends and ends[0][0] <= t:
+                        self._end_due(heapq.heappop(ends))
                     self.t = max(self.t, t)
                 else:
                     self._advance(t)

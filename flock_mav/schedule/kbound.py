@@ -136,10 +136,25 @@ class RealizedK:
     def _close(self, group: list[int]) -> None:
         self._groups += 1
         g = self._groups
-        members = list(dict.fromkeys(group))
-        for j in members:
-            self._hist[j].append(g)
-            self._offer(self._level(j), j)
+        if len(group) == 1:  # the usual case in ASYNC: `_level` and `_offer` inlined
+            j = group[0]
+            h = self._hist[j]
+            h.append(g)
+            c = self._worst + 1
+            v = h[-c] if len(h) >= c else 0
+            b1, r1, b2 = self._top
+            if j == r1:
+                self._top = (v, r1, b2)
+            elif v > b1:
+                self._top = (v, j, b1)
+            elif v > b2:
+                self._top = (b1, r1, v)
+            members = group
+        else:
+            members = list(dict.fromkeys(group))
+            for j in members:
+                self._hist[j].append(g)
+                self._offer(self._level(j), j)
         for i in members:
             h = self._hist[i]
             if not self._first and len(h) == 1:
