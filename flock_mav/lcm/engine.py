@@ -73,6 +73,8 @@ class _World:
         self.speed = np.zeros(n)
         self._buf = np.empty(n)
         self._col = self._buf[:, None]
+        self._pos_rows, self._vel_rows = list(self.pos), list(self.vel)
+        """One view per row, made once: two scalar writes cost less than a row assignment."""
         self._at_t = math.nan
         self._at: np.ndarray = self.pos
         self.version = 0
@@ -109,13 +111,16 @@ class _World:
         if t1 > t0:
             px, py = self.rest[r]
             vx, vy = (end[0] - px) / (t1 - t0), (end[1] - py) / (t1 - t0)
-            self.vel[r] = (vx, vy)
+            row = self._vel_rows[r]
+            row[0], row[1] = vx, vy
             self.motion[r] = (t0, t1 - t0, vx, vy)
         else:
             vx = vy = 0.0
-            self.vel[r] = 0.0
+            row = self._vel_rows[r]
+            row[0] = row[1] = 0.0
             self.motion[r] = (t0, t1 - t0, 0.0, 0.0)
-            self.pos[r] = end
+            row = self._pos_rows[r]
+            row[0], row[1] = end
             self.rest[r] = end
         if not self.is_moving[r]:
             self.n_moving += 1
@@ -129,9 +134,11 @@ class _World:
     def stop(self, r: int, where: tuple[float, float]) -> None:
         """Robot r rests at `where` from now on (Move ended, or crashed mid-move). Its t0 and dur
         stay: with vel = 0 they no longer move it."""
-        self.pos[r] = where
+        row = self._pos_rows[r]
+        row[0], row[1] = where
         self.rest[r] = where
-        self.vel[r] = 0.0
+        row = self._vel_rows[r]
+        row[0] = row[1] = 0.0
         t0, dur, _, _ = self.motion[r]
         self.motion[r] = (t0, dur, 0.0, 0.0)
         if self.is_moving[r]:
