@@ -61,8 +61,10 @@ class _World:
         self.rest: list[tuple[float, float]] = [(x, y) for x, y in self.pos.tolist()]  # the same, as floats
         self.mv_to = list(self.rest)
         self.vel = np.zeros((n, 2))
-        self.t0 = np.zeros(n)
-        self.dur = np.zeros(n)
+        self.t0 = np.zeros((n, 2))
+        self.dur = np.zeros((n, 2))
+        """Each robot's Move start and duration, twice per row: shaped as `vel`, so the interpolation
+        runs over whole arrays in one inner loop instead of broadcasting a column over pairs."""
         self.is_moving = [False] * n
         self.motion: list[tuple[float, float, float, float]] = [(0.0, 0.0, 0.0, 0.0)] * n
         """(t0, dur, vx, vy) of each robot, as floats: the rows of t0, dur and vel."""
@@ -71,8 +73,8 @@ class _World:
         """True: also keep `moving` and `speed` as arrays (the separation check reads them)."""
         self.moving = np.zeros(n, dtype=bool)
         self.speed = np.zeros(n)
-        self._buf = np.empty(n)
-        self._col = self._buf[:, None]
+        self._buf = np.empty((n, 2))
+        self._t0_rows, self._dur_rows = list(self.t0), list(self.dur)
         self._pos_rows, self._vel_rows = list(self.pos), list(self.vel)
         """One view per row, made once: two scalar writes cost less than a row assignment."""
         self._at_t = math.nan
@@ -91,7 +93,7 @@ class _World:
         np.subtract(t, self.t0, out=buf)
         np.maximum(buf, 0.0, out=buf)
         np.minimum(buf, self.dur, out=buf)  # the clip to [0, dur], as np.clip computes it
-        out = self.vel * self._col
+        out = self.vel * buf
         out += self.pos
         self._at_t, self._at = t, out
         return out
@@ -106,8 +108,10 @@ class _World:
     def start_move(self, r: int, end: tuple[float, float], t0: float, t1: float) -> None:
         """Robot r leaves its resting position at t0 and arrives at `end` at t1."""
         self.mv_to[r] = end
-        self.t0[r] = t0
-        self.dur[r] = t1 - t0
+        row = self._t0_rows[r]
+        row[0] = row[1] = t0
+        row = self._dur_rows[r]
+        row[0] = row[1] = t1 - t0
         if t1 > t0:
             px, py = self.rest[r]
             vx, vy = (end[0] - px) / (t1 - t0), (end[1] - py) / (t1 - t0)
