@@ -259,3 +259,31 @@ def test_realized_k_polled_look_by_look_is_definition_8(steps, first_intervals):
         tracker.look(t, robot)
         looks.append((t, robot))
         assert tracker.value() == _k_by_definition(looks, 5, first_intervals)
+
+
+class _Recorder(Probe):
+    """Probe that also keeps every snapshot it was given, as bytes (layout included)."""
+
+    def __init__(self):
+        self.seen: list[tuple] = []
+
+    def step(self, snapshot, memory, params):
+        p = snapshot.points
+        self.seen.append((p.shape, p.dtype.str, p.flags.c_contiguous, p.tobytes(), snapshot.own.tobytes()))
+        return super().step(snapshot, memory, params)
+
+
+@pytest.mark.parametrize("offset_m", [100.0, 0.0])
+def test_frame_change_by_complex_numbers_gives_the_same_snapshots(monkeypatch, offset_m):
+    from flock_mav.lcm import engine
+
+    n = engine.COMPLEX_FRAME_N
+    runs = []
+    for threshold in (n, n + 1):  # the complex path, then the plain subtraction
+        monkeypatch.setattr(engine, "COMPLEX_FRAME_N", threshold)
+        alg = _Recorder()
+        res = _run(algorithm=alg, n=n, activations=600, frame_offset_m=offset_m, keep_events=False,
+                   separation=False)
+        runs.append((alg.seen, res.positions.tobytes()))
+    assert len(runs[0][0]) > 500
+    assert runs[0] == runs[1]

@@ -34,6 +34,10 @@ from flock_mav.schedule import LOOK, Adversary, RealizedK, ReplayScheduler, Sche
 WAIT, LOOKED, MOVING = 0, 1, 2
 MATCH_TOL_M = 1e-6
 """A reported point within this of a seen robot is that robot (reports copy snapshot points)."""
+COMPLEX_FRAME_N = 200
+"""From this many robots on, a Look's frame change subtracts complex numbers: componentwise, the
+same IEEE subtractions as `points - offset`, faster once the broadcast over (x, y) pairs costs more
+than the two views (measured: equal at n = 100, 2.6 against 6.9 us at n = 1,000)."""
 _NONE = np.zeros((0, 2))
 _NONE.setflags(write=False)
 
@@ -412,6 +416,8 @@ class _Run:
         self.world = _World(start)
         self.offsets = frame_offsets(rng_frames, n, cfg.frame_offset_m)
         self._offset_rows = list(self.offsets)  # one view per robot, made once
+        self._offset_c = [complex(x, y) for x, y in self.offsets.tolist()] if n >= COMPLEX_FRAME_N else None
+        """Frame offsets as complex numbers, from COMPLEX_FRAME_N robots on (see `_look`)."""
         self.scheduler: Scheduler
         if cfg.schedule is not None:
             self.scheduler = ReplayScheduler(cfg.schedule, cfg.model)
@@ -564,7 +570,11 @@ class _Run:
         order, points = self._sorted(now, t)
         offset = self._offset_rows[r]
         if self.plain_snapshots:
-            snapshot = Snapshot(points - offset, now[r] - offset, _NONE, _NONE)
+            if self._offset_c is None:
+                seen = points - offset
+            else:  # the same subtractions, per (x, y) pair in one inner loop (no broadcast over pairs)
+                seen = (points.view(np.complex128) - self._offset_c[r]).view(np.float64)
+            snapshot = Snapshot(seen, now[r] - offset, _NONE, _NONE)
         else:
             snapshot, order = build_snapshot(now, r, offset, order, self.sensing_range_m, self.obstacles,
                                              self.path)
