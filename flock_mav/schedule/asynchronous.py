@@ -163,27 +163,32 @@ class AsyncScheduler:
             if kind == LOOK:
                 if single:
                     r = members[0]
+                    first, oldest = next(iter(order.items()))  # r is live, so the ledger is not empty
                     key = thr[r]
                     if key != _NEG_INF:  # else fewer than k Looks: always allowed
-                        oldest = _POS_INF
-                        for i, last in order.items():
-                            if i != r:
-                                oldest = last
-                                break
-                        if key > oldest:
+                        other = oldest
+                        if first == r:
+                            other = _POS_INF
+                            for i, last in order.items():
+                                if i != r:
+                                    other = last
+                                    break
+                        if key > other:
                             self._blocked.add(g)
                             push(self._blocked_heap, (key, g))
                             continue
-                elif not all(ledger.may_look(r) for r in members):
-                    self._block(g)
-                    continue
-                oldest = next(iter(order.values()), _POS_INF)
-                if single:
                     ledger.record_one(r, t)
                     ev = _event((t, LOOK, r, _NAN, 1.0))
+                    # only the robot that looked longest ago can raise the ledger's oldest time
+                    raised = first == r and next(iter(order.values())) != oldest
                 else:
+                    if not all(ledger.may_look(r) for r in members):
+                        self._block(g)
+                        continue
+                    oldest = next(iter(order.values()), _POS_INF)
                     ledger.record(members, t)
                     self._out = [_event((t, LOOK, r, _NAN, 1.0)) for r in members]
+                    raised = next(iter(order.values()), _POS_INF) != oldest
                 i = self._exp_i
                 if i >= len(self._exp):
                     self._exp = self._rng.exponential(1.0, size=4096).tolist()
@@ -200,17 +205,23 @@ class AsyncScheduler:
                     if done + 1 >= self._k:
                         self._next_burster()
                         self._reschedule_waits(t)
-                if next(iter(order.values()), _POS_INF) != oldest:
+                if raised:
                     self._unblock(t)
             else:
-                t_end = t + self._draw(self._means[2], g)
+                i = self._exp_i
+                if i >= len(self._exp):
+                    self._exp = self._rng.exponential(1.0, size=4096).tolist()
+                    i = 0
+                x = self._exp[i] * self._means[2]
+                t_end = t + (x if x > 1e-6 else 1e-6) * (self._wait_factor(g) if burst else factors[g])
                 self._ready_at[g] = t_end
-                fraction = self._fraction()
+                stop_p = self._stop_p
+                fraction = float(self._rng.random()) if stop_p > 0 and self._rng.random() < stop_p else 1.0
                 if single:
                     ev = _event((t, MOVE, members[0], t_end, fraction))
                 else:
                     self._out = [_event((t, MOVE, r, t_end, fraction)) for r in members]
-                i = self._exp_i
+                i += 1
                 if i >= len(self._exp):
                     self._exp = self._rng.exponential(1.0, size=4096).tolist()
                     i = 0
