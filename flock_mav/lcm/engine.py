@@ -39,6 +39,7 @@ COMPLEX_FRAME_N = 200
 same IEEE subtractions as `points - offset`, faster once the broadcast over (x, y) pairs costs more
 than the two views (measured: equal at n = 100, 2.6 against 6.9 us at n = 1,000)."""
 _NONE = np.zeros((0, 2))
+_min = np.minimum.reduce  # what ndarray.min computes, without its Python layer
 _NONE.setflags(write=False)
 
 
@@ -159,11 +160,15 @@ class _World:
         self.version += 1
 
 
-def _threat_times(dist: np.ndarray, speed: np.ndarray, t: float, radius: float) -> np.ndarray:
+def _threat_times(dist: np.ndarray, speed: np.ndarray, t: float, radius: float, moving: bool = False) -> np.ndarray:
     """Per pair `dist` apart at time t, their speeds summing to at most `speed` until either starts a
-    new Move: a time before which the pair surely stays farther apart than `radius` (t if within)."""
-    # speed 0: neither moves until one starts a Move, which recomputes the pair
-    wait = np.divide(dist - radius, speed, out=np.full(len(dist), np.inf), where=speed > 0.0)
+    new Move: a time before which the pair surely stays farther apart than `radius` (t if within).
+    `moving`: every speed is positive (the pairs of a moving robot), so `dist` is overwritten."""
+    if moving:
+        wait = np.subtract(dist, radius, out=dist)
+        np.divide(wait, speed, out=wait)
+    else:  # speed 0: neither moves until one starts a Move, which recomputes the pair
+        wait = np.divide(dist - radius, speed, out=np.full(len(dist), np.inf), where=speed > 0.0)
     np.maximum(wait, 0.0, out=wait)
     wait += t - 1e-9 * (1.0 + abs(t))
     return wait
@@ -228,13 +233,14 @@ class _Separation:
         w = self.world
         p = w.at(t)
         rel = p - p[r]
-        row = _threat_times(np.hypot(rel[:, 0], rel[:, 1]), w.speed + w.speed[r], t, self._radius())
+        own = w.speed[r]
+        row = _threat_times(np.hypot(rel[:, 0], rel[:, 1]), w.speed + own, t, self._radius(), own > 0.0)
         row[r] = np.inf
         self._safe[r] = row
         self._safe[:, r] = row
         rowmin = self._rowmin
         np.minimum(rowmin, row, out=rowmin)
-        first = float(row.min())
+        first = float(_min(row))
         rowmin[r] = first
         self._next = min(self._next, first)
 
@@ -272,8 +278,8 @@ class _Separation:
             safe[i, j] = due
             safe[j, i] = due
         touched = sorted(set(a) | set(b))
-        self._rowmin[touched] = safe[touched].min(axis=1)
-        self._next = float(self._rowmin[movers].min())
+        self._rowmin[touched] = _min(safe[touched], axis=1)
+        self._next = float(_min(self._rowmin[movers]))
 
     def advance(self, t: float) -> None:
         """Check the interval since the last call, during which motions did not change."""
@@ -290,8 +296,8 @@ class _Separation:
         sub = self._safe[movers]
         rows, b = np.nonzero(sub <= t)  # row-major: the order of the check over all pairs
         if not len(rows):
-            self._rowmin[movers] = sub.min(axis=1)
-            self._next = float(self._rowmin[movers].min())
+            self._rowmin[movers] = _min(sub, axis=1)
+            self._next = float(_min(self._rowmin[movers]))
             return
         if len(rows) <= self.FEW:
             self._check_few(ta, t, movers[rows].tolist(), b.tolist(), movers)
@@ -315,8 +321,8 @@ class _Separation:
         self._safe[a, b] = new
         self._safe[b, a] = new
         touched = np.unique(np.concatenate((a, b)))
-        self._rowmin[touched] = self._safe[touched].min(axis=1)
-        self._next = float(self._rowmin[movers].min())
+        self._rowmin[touched] = _min(self._safe[touched], axis=1)
+        self._next = float(_min(self._rowmin[movers]))
 
 
 def build_snapshot(
