@@ -125,20 +125,23 @@ class AsyncScheduler:
     def _unblock(self, t: float, everyone: bool = False) -> None:
         """Release blocked groups whose Look the k-bound now allows (only possible once the
         robot that looked longest ago has looked, which raises the ledger's oldest time)."""
-        limit = float("inf") if everyone else self._ledger.oldest()
+        ledger, blocked, waiting, tokens = self._ledger, self._blocked, self._blocked_heap, self._token
+        limit = float("inf") if everyone else ledger.oldest()
+        # strictly after t: a Look at the same instant would share i's interval end
+        soon = math.nextafter(t, math.inf)
         deferred = []
-        while self._blocked_heap and self._blocked_heap[0][0] <= limit:
-            key, g = heapq.heappop(self._blocked_heap)
-            if g not in self._blocked:
+        while waiting and waiting[0][0] <= limit:
+            key, g = heapq.heappop(waiting)
+            if g not in blocked:
                 continue
             members = self._groups[g]
             if not members:
-                self._blocked.discard(g)
-            elif (self._ledger.may_look(members[0]) if len(members) == 1
-                  else all(self._ledger.may_look(r) for r in members)):
-                self._blocked.discard(g)
-                # strictly after t: a Look at the same instant would share i's interval end
-                self._push(math.nextafter(t, math.inf), g, LOOK)
+                blocked.discard(g)
+            elif (ledger.may_look(members[0]) if len(members) == 1 else all(ledger.may_look(r) for r in members)):
+                blocked.discard(g)
+                self._seq += 1  # `_push`, inlined
+                tokens[g] += 1
+                heapq.heappush(self._heap, (soon, self._seq, g, LOOK, tokens[g]))
             else:
                 deferred.append((key, g))
         for item in deferred:
