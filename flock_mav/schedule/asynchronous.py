@@ -66,6 +66,9 @@ class AsyncScheduler:
         self._burst = (0, 0)
         self._factor = [self._wait_factor(g) for g in range(len(self._groups))]
         """Each group's wait factor, except under `burst`, where it changes with the burster."""
+        self._state = (self._heap, self._ledger, self._groups, self._token, self._ledger.thr, self._ledger._order,
+                       self._factor, self._kind == "burst")
+        """What next_event reads, in one attribute: these objects are only ever changed in place."""
         for g in range(len(self._groups)):
             self._push(float(rng.exponential(mean_wait)) * self._wait_factor(g), g, LOOK)
 
@@ -151,10 +154,8 @@ class AsyncScheduler:
         # `_push`, `_draw` and LookLedger.may_look are inlined here: this runs twice per activation
         if self._out:
             return self._out.pop(0)
-        heap, ledger, groups, tokens = self._heap, self._ledger, self._groups, self._token
-        thr, order, factors = ledger.thr, ledger._order, self._factor
+        heap, ledger, groups, tokens, thr, order, factors, burst = self._state
         pop, push = heapq.heappop, heapq.heappush
-        burst = self._kind == "burst"
         while True:
             if not heap:
                 return None
