@@ -529,12 +529,10 @@ class _Run:
 
     def _end_due(self, end: tuple[float, int, int]) -> None:
         """A Move end popped from `move_ends`: time moves on to it; the Move ends unless superseded."""
-        t_end, r, seq = end
-        self.t = max(self.t, t_end)
-        if seq == self.move_seq[r] and self.phase[r] == MOVING and not self.crashed[r]:
-            self._end_move(r, t_end)
-
-    def _end_move(self, r: int, t: float) -> None:
+        t, r, seq = end
+        self.t = max(self.t, t)
+        if seq != self.move_seq[r] or self.phase[r] != MOVING or self.crashed[r]:
+            return
         w = self.world
         w.stop(r, w.mv_to[r])
         self.phase[r] = WAIT
