@@ -21,6 +21,8 @@ from flock_mav.lcm import EngineConfig, run
 
 PLAIN_US = {100: 20.0, 1000: 60.0}
 """ASYNC per-activation targets, by n."""
+FSYNC_1000_BEFORE_US = (67.9, 84.5)
+"""FSYNC at n = 1000 before and after the first speed pass (a regression), for comparison only."""
 KEEP_RATIO = 2.0
 SEPARATION_RATIO = 3.0
 RATIO_N = 100
@@ -71,6 +73,10 @@ def main() -> None:
                 plain[n] = cpu
                 if n in PLAIN_US:
                     checks.append(f"ASYNC n={n} CPU us/activation: {verdict(1e6 * cpu, PLAIN_US[n])}")
+            elif model == "fsync" and n == 1000:
+                checks.append(f"FSYNC n={n} CPU us/activation: measured {1e6 * cpu:.2f} (no target; issue 17's "
+                              f"quiet-machine figures: {FSYNC_1000_BEFORE_US[0]:g} before the first pass, "
+                              f"{FSYNC_1000_BEFORE_US[1]:g} after it)")
     for n in (100, 1000):
         acts = 20000 if n < 1000 else 10000
         keep_cpu, keep_wall = bench(n, "async", acts, keep_events=True)
