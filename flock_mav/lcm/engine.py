@@ -278,8 +278,8 @@ class _Separation:
             safe[i, j] = due
             safe[j, i] = due
         touched = sorted(set(a) | set(b))
-        self._rowmin[touched] = _min(safe[touched], axis=1)
-        self._next = float(_min(self._rowmin[movers]))
+        self._rowmin[touched] = _min(safe.take(touched, axis=0), axis=1)
+        self._next = float(_min(self._rowmin.take(movers)))
 
     def advance(self, t: float) -> None:
         """Check the interval since the last call, during which motions did not change."""
@@ -292,12 +292,12 @@ class _Separation:
 
     def _check(self, ta: float, t: float) -> None:
         w = self.world
-        movers = np.flatnonzero(w.moving)
-        sub = self._safe[movers]
-        rows, b = np.nonzero(sub <= t)  # row-major: the order of the check over all pairs
+        movers = w.moving.nonzero()[0]  # np.flatnonzero, without its Python layers
+        sub = self._safe.take(movers, axis=0)
+        rows, b = (sub <= t).nonzero()  # row-major: the order of the check over all pairs
         if not len(rows):
             self._rowmin[movers] = _min(sub, axis=1)
-            self._next = float(_min(self._rowmin[movers]))
+            self._next = float(_min(self._rowmin.take(movers)))
             return
         if len(rows) <= self.FEW:
             self._check_few(ta, t, movers[rows].tolist(), b.tolist(), movers)
@@ -321,8 +321,8 @@ class _Separation:
         self._safe[a, b] = new
         self._safe[b, a] = new
         touched = np.unique(np.concatenate((a, b)))
-        self._rowmin[touched] = _min(self._safe[touched], axis=1)
-        self._next = float(_min(self._rowmin[movers]))
+        self._rowmin[touched] = _min(self._safe.take(touched, axis=0), axis=1)
+        self._next = float(_min(self._rowmin.take(movers)))
 
 
 def build_snapshot(
