@@ -752,15 +752,22 @@ class _Run:
     def _drain(self) -> None:
         """After the last Look: let robots that have looked complete Compute and Move (no new Looks)."""
         budget = 100 * self.cfg.n + 100
-        while LOOKED in self.phase and budget > 0:
+        phase = self.phase
+        # the robots still LOOKED: only a Move, and a crash its _advance applies, change the set
+        looked = {r for r, p in enumerate(phase) if p == LOOKED}
+        crashes = len(self.crash_log)
+        while looked and budget > 0:
             budget -= 1
             ev = self.scheduler.next_event()
             if ev is None:
                 break
-            if ev.kind == LOOK or self.crashed[ev.robot] or self.phase[ev.robot] != LOOKED:
+            if ev.kind == LOOK or self.crashed[ev.robot] or phase[ev.robot] != LOOKED:
                 continue
             self._advance(ev.t)
             self._compute_and_move(ev.robot, ev.t, ev.t_end, ev.fraction)
+            looked.discard(ev.robot)
+            if len(self.crash_log) != crashes:
+                looked, crashes = {r for r in looked if phase[r] == LOOKED}, len(self.crash_log)
 
     def _summary(self, wall_s: float) -> dict[str, Any]:
         cfg = self.cfg
