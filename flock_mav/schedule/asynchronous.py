@@ -20,7 +20,7 @@ from flock_mav.schedule.kbound import LookLedger
 _NAN = float("nan")
 _NEG_INF = float("-inf")
 _POS_INF = float("inf")
-_event = ScheduleEvent._make
+_new = tuple.__new__  # what ScheduleEvent._make calls, without its Python frame
 
 SLOW_FACTOR = 1e3
 """A `slow` robot's waits are this many times longer: it Looks only when the k-bound forces it."""
@@ -182,7 +182,7 @@ class AsyncScheduler:
                             push(self._blocked_heap, (key, g))
                             continue
                     ledger.record_one(r, t)
-                    ev = _event((t, LOOK, r, _NAN, 1.0))
+                    ev = _new(ScheduleEvent, (t, LOOK, r, _NAN, 1.0))
                     # only the robot that looked longest ago can raise the ledger's oldest time
                     raised = first == r and next(iter(order.values())) != oldest
                 else:
@@ -191,7 +191,7 @@ class AsyncScheduler:
                         continue
                     oldest = next(iter(order.values()), _POS_INF)
                     ledger.record(members, t)
-                    self._out = [_event((t, LOOK, r, _NAN, 1.0)) for r in members]
+                    self._out = [_new(ScheduleEvent, (t, LOOK, r, _NAN, 1.0)) for r in members]
                     raised = next(iter(order.values()), _POS_INF) != oldest
                 i = self._exp_i
                 if i >= len(self._exp):
@@ -222,9 +222,9 @@ class AsyncScheduler:
                 stop_p = self._stop_p
                 fraction = float(self._rng.random()) if stop_p > 0 and self._rng.random() < stop_p else 1.0
                 if single:
-                    ev = _event((t, MOVE, members[0], t_end, fraction))
+                    ev = _new(ScheduleEvent, (t, MOVE, members[0], t_end, fraction))
                 else:
-                    self._out = [_event((t, MOVE, r, t_end, fraction)) for r in members]
+                    self._out = [_new(ScheduleEvent, (t, MOVE, r, t_end, fraction)) for r in members]
                 i += 1
                 if i >= len(self._exp):
                     self._exp = self._rng.exponential(1.0, size=4096).tolist()
