@@ -39,8 +39,8 @@ COMPLEX_FRAME_N = 200
 same IEEE subtractions as `points - offset`, faster once the broadcast over (x, y) pairs costs more
 than the two views (measured: equal at n = 100, 2.6 against 6.9 us at n = 1,000)."""
 _NONE = np.zeros((0, 2))
-_min = np.minimum.reduce  # what ndarray.min computes, without its Python layer
 _NONE.setflags(write=False)
+_min = np.minimum.reduce  # what ndarray.min computes, without its Python layer
 
 
 @dataclass
@@ -233,8 +233,8 @@ class _Separation:
         w = self.world
         p = w.at(t)
         rel = p - p[r]
-        own = w.speed[r]
-        row = _threat_times(np.hypot(rel[:, 0], rel[:, 1]), w.speed + own, t, self._radius(), own > 0.0)
+        speed_r = w.speed[r]
+        row = _threat_times(np.hypot(rel[:, 0], rel[:, 1]), w.speed + speed_r, t, self._radius(), speed_r > 0.0)
         row[r] = np.inf
         self._safe[r] = row
         self._safe[:, r] = row
