@@ -22,6 +22,8 @@ _NEG_INF = float("-inf")
 _POS_INF = float("inf")
 _new = tuple.__new__  # what ScheduleEvent._make calls, without its Python frame
 
+MIN_DRAW = 1e-6
+"""Durations are at least this (before the wait factor): no robot does two things at one instant."""
 SLOW_FACTOR = 1e3
 """A `slow` robot's waits are this many times longer: it Looks only when the k-bound forces it."""
 
@@ -92,15 +94,10 @@ class AsyncScheduler:
             return 0.01 if lead == self._burst[0] else 100.0
         return 1.0 / self._speed[lead]
 
-    def _draw(self, mean: float, g: int) -> float:
-        i = self._exp_i
-        if i >= len(self._exp):
-            self._exp = self._rng.exponential(1.0, size=4096).tolist()
-            i = 0
-        self._exp_i = i + 1
-        x = self._exp[i] * mean
-        # strictly positive so that no robot does two things at one instant
-        return (x if x > 1e-6 else 1e-6) * (self._factor[g] if self._kind != "burst" else self._wait_factor(g))
+    def _refill(self) -> int:
+        """A fresh batch of unit exponential draws (the durations' source); the index to read next."""
+        self._exp = self._rng.exponential(1.0, size=4096).tolist()
+        return 0
 
     def retire(self, robot: int) -> None:
         self._ledger.retire(robot)
@@ -151,7 +148,9 @@ class AsyncScheduler:
             heapq.heappush(self._blocked_heap, item)
 
     def next_event(self) -> ScheduleEvent | None:
-        # `_push`, `_draw` and LookLedger.may_look are inlined here: this runs twice per activation
+        """The next Look or Move start. Runs twice per activation, so `_push`, the duration draws (unit
+        exponentials times a mean, at least MIN_DRAW, times the group's wait factor), the early-stop
+        draw and LookLedger.may_look are written out here."""
         if self._out:
             return self._out.pop(0)
         heap, ledger, groups, tokens, thr, order, factors, burst = self._state
@@ -195,11 +194,10 @@ class AsyncScheduler:
                     raised = next(iter(order.values()), _POS_INF) != oldest
                 i = self._exp_i
                 if i >= len(self._exp):
-                    self._exp = self._rng.exponential(1.0, size=4096).tolist()
-                    i = 0
+                    i = self._refill()
                 self._exp_i = i + 1
                 x = self._exp[i] * self._compute_mean
-                x = (x if x > 1e-6 else 1e-6) * (self._wait_factor(g) if burst else factors[g])
+                x = (x if x > MIN_DRAW else MIN_DRAW) * (self._wait_factor(g) if burst else factors[g])
                 self._seq += 1
                 tokens[g] += 1
                 push(heap, (t + x, self._seq, g, MOVE, tokens[g]))
@@ -214,10 +212,9 @@ class AsyncScheduler:
             else:
                 i = self._exp_i
                 if i >= len(self._exp):
-                    self._exp = self._rng.exponential(1.0, size=4096).tolist()
-                    i = 0
+                    i = self._refill()
                 x = self._exp[i] * self._means[2]
-                t_end = t + (x if x > 1e-6 else 1e-6) * (self._wait_factor(g) if burst else factors[g])
+                t_end = t + (x if x > MIN_DRAW else MIN_DRAW) * (self._wait_factor(g) if burst else factors[g])
                 self._ready_at[g] = t_end
                 stop_p = self._stop_p
                 fraction = float(self._rng.random()) if stop_p > 0 and self._rng.random() < stop_p else 1.0
@@ -227,11 +224,10 @@ class AsyncScheduler:
                     self._out = [_new(ScheduleEvent, (t, MOVE, r, t_end, fraction)) for r in members]
                 i += 1
                 if i >= len(self._exp):
-                    self._exp = self._rng.exponential(1.0, size=4096).tolist()
-                    i = 0
+                    i = self._refill()
                 self._exp_i = i + 1
                 x = self._exp[i] * self._means[0]
-                x = (x if x > 1e-6 else 1e-6) * (self._wait_factor(g) if burst else factors[g])
+                x = (x if x > MIN_DRAW else MIN_DRAW) * (self._wait_factor(g) if burst else factors[g])
                 self._seq += 1
                 tokens[g] += 1
                 push(heap, (t_end + x, self._seq, g, LOOK, tokens[g]))
@@ -247,8 +243,3 @@ class AsyncScheduler:
         if pending and pending[0][3] == LOOK and g not in self._blocked:
             soonest = max(math.nextafter(t, math.inf), self._ready_at[g])
             self._push(max(soonest, min(pending[0][0], t + 0.01)), g, LOOK)
-
-    def _fraction(self) -> float:
-        if self._stop_p > 0 and self._rng.random() < self._stop_p:
-            return float(self._rng.random())
-        return 1.0
