@@ -34,8 +34,13 @@ from flock_mav.schedule import LOOK, Adversary, RealizedK, ReplayScheduler, Sche
 WAIT, LOOKED, MOVING = 0, 1, 2
 MATCH_TOL_M = 1e-6
 """A reported point within this of a seen robot is that robot (reports copy snapshot points)."""
+COMPLEX_FRAME_N = 200
+"""From this many robots on, a Look's frame change subtracts complex numbers: componentwise, the
+same IEEE subtractions as `points - offset`, faster once the broadcast over (x, y) pairs costs more
+than the two views (measured: equal at n = 100, 2.6 against 6.9 us at n = 1,000)."""
 _NONE = np.zeros((0, 2))
 _NONE.setflags(write=False)
+_min = np.minimum.reduce  # what ndarray.min computes, without its Python layer
 
 
 @dataclass
@@ -61,8 +66,10 @@ class _World:
         self.rest: list[tuple[float, float]] = [(x, y) for x, y in self.pos.tolist()]  # the same, as floats
         self.mv_to = list(self.rest)
         self.vel = np.zeros((n, 2))
-        self.t0 = np.zeros(n)
-        self.dur = np.zeros(n)
+        self.t0 = np.zeros((n, 2))
+        self.dur = np.zeros((n, 2))
+        """Each robot's Move start and duration, twice per row: shaped as `vel`, so the interpolation
+        runs over whole arrays in one inner loop instead of broadcasting a column over pairs."""
         self.is_moving = [False] * n
         self.motion: list[tuple[float, float, float, float]] = [(0.0, 0.0, 0.0, 0.0)] * n
         """(t0, dur, vx, vy) of each robot, as floats: the rows of t0, dur and vel."""
@@ -71,7 +78,10 @@ class _World:
         """True: also keep `moving` and `speed` as arrays (the separation check reads them)."""
         self.moving = np.zeros(n, dtype=bool)
         self.speed = np.zeros(n)
-        self._buf = np.empty(n)
+        self._buf = np.empty((n, 2))
+        self._t0_rows, self._dur_rows = list(self.t0), list(self.dur)
+        self._pos_rows, self._vel_rows = list(self.pos), list(self.vel)
+        """One view per row, made once: two scalar writes cost less than a row assignment."""
         self._at_t = math.nan
         self._at: np.ndarray = self.pos
         self.version = 0
@@ -88,7 +98,7 @@ class _World:
         np.subtract(t, self.t0, out=buf)
         np.maximum(buf, 0.0, out=buf)
         np.minimum(buf, self.dur, out=buf)  # the clip to [0, dur], as np.clip computes it
-        out = self.vel * buf[:, None]
+        out = self.vel * buf
         out += self.pos
         self._at_t, self._at = t, out
         return out
@@ -103,18 +113,23 @@ class _World:
     def start_move(self, r: int, end: tuple[float, float], t0: float, t1: float) -> None:
         """Robot r leaves its resting position at t0 and arrives at `end` at t1."""
         self.mv_to[r] = end
-        self.t0[r] = t0
-        self.dur[r] = t1 - t0
+        row = self._t0_rows[r]
+        row[0] = row[1] = t0
+        row = self._dur_rows[r]
+        row[0] = row[1] = t1 - t0
         if t1 > t0:
             px, py = self.rest[r]
             vx, vy = (end[0] - px) / (t1 - t0), (end[1] - py) / (t1 - t0)
-            self.vel[r] = (vx, vy)
+            row = self._vel_rows[r]
+            row[0], row[1] = vx, vy
             self.motion[r] = (t0, t1 - t0, vx, vy)
         else:
             vx = vy = 0.0
-            self.vel[r] = 0.0
+            row = self._vel_rows[r]
+            row[0] = row[1] = 0.0
             self.motion[r] = (t0, t1 - t0, 0.0, 0.0)
-            self.pos[r] = end
+            row = self._pos_rows[r]
+            row[0], row[1] = end
             self.rest[r] = end
         if not self.is_moving[r]:
             self.n_moving += 1
@@ -128,9 +143,11 @@ class _World:
     def stop(self, r: int, where: tuple[float, float]) -> None:
         """Robot r rests at `where` from now on (Move ended, or crashed mid-move). Its t0 and dur
         stay: with vel = 0 they no longer move it."""
-        self.pos[r] = where
+        row = self._pos_rows[r]
+        row[0], row[1] = where
         self.rest[r] = where
-        self.vel[r] = 0.0
+        row = self._vel_rows[r]
+        row[0] = row[1] = 0.0
         t0, dur, _, _ = self.motion[r]
         self.motion[r] = (t0, dur, 0.0, 0.0)
         if self.is_moving[r]:
@@ -143,11 +160,15 @@ class _World:
         self.version += 1
 
 
-def _threat_times(dist: np.ndarray, speed: np.ndarray, t: float, radius: float) -> np.ndarray:
+def _threat_times(dist: np.ndarray, speed: np.ndarray, t: float, radius: float, moving: bool = False) -> np.ndarray:
     """Per pair `dist` apart at time t, their speeds summing to at most `speed` until either starts a
-    new Move: a time before which the pair surely stays farther apart than `radius` (t if within)."""
-    # speed 0: neither moves until one starts a Move, which recomputes the pair
-    wait = np.divide(dist - radius, speed, out=np.full(len(dist), np.inf), where=speed > 0.0)
+    new Move: a time before which the pair surely stays farther apart than `radius` (t if within).
+    `moving`: every speed is positive (the pairs of a moving robot), so `dist` is overwritten."""
+    if moving:
+        wait = np.subtract(dist, radius, out=dist)
+        np.divide(wait, speed, out=wait)
+    else:  # speed 0: neither moves until one starts a Move, which recomputes the pair
+        wait = np.divide(dist - radius, speed, out=np.full(len(dist), np.inf), where=speed > 0.0)
     np.maximum(wait, 0.0, out=wait)
     wait += t - 1e-9 * (1.0 + abs(t))
     return wait
@@ -212,13 +233,14 @@ class _Separation:
         w = self.world
         p = w.at(t)
         rel = p - p[r]
-        row = _threat_times(np.hypot(rel[:, 0], rel[:, 1]), w.speed + w.speed[r], t, self._radius())
+        speed_r = w.speed[r]
+        row = _threat_times(np.hypot(rel[:, 0], rel[:, 1]), w.speed + speed_r, t, self._radius(), speed_r > 0.0)
         row[r] = np.inf
         self._safe[r] = row
         self._safe[:, r] = row
         rowmin = self._rowmin
         np.minimum(rowmin, row, out=rowmin)
-        first = float(row.min())
+        first = float(_min(row))
         rowmin[r] = first
         self._next = min(self._next, first)
 
@@ -256,8 +278,8 @@ class _Separation:
             safe[i, j] = due
             safe[j, i] = due
         touched = sorted(set(a) | set(b))
-        self._rowmin[touched] = safe[touched].min(axis=1)
-        self._next = float(self._rowmin[movers].min())
+        self._rowmin[touched] = _min(safe.take(touched, axis=0), axis=1)
+        self._next = float(_min(self._rowmin.take(movers)))
 
     def advance(self, t: float) -> None:
         """Check the interval since the last call, during which motions did not change."""
@@ -270,12 +292,12 @@ class _Separation:
 
     def _check(self, ta: float, t: float) -> None:
         w = self.world
-        movers = np.flatnonzero(w.moving)
-        sub = self._safe[movers]
-        rows, b = np.nonzero(sub <= t)  # row-major: the order of the check over all pairs
+        movers = w.moving.nonzero()[0]  # np.flatnonzero, without its Python layers
+        sub = self._safe.take(movers, axis=0)
+        rows, b = (sub <= t).nonzero()  # row-major: the order of the check over all pairs
         if not len(rows):
-            self._rowmin[movers] = sub.min(axis=1)
-            self._next = float(self._rowmin[movers].min())
+            self._rowmin[movers] = _min(sub, axis=1)
+            self._next = float(_min(self._rowmin.take(movers)))
             return
         if len(rows) <= self.FEW:
             self._check_few(ta, t, movers[rows].tolist(), b.tolist(), movers)
@@ -299,8 +321,8 @@ class _Separation:
         self._safe[a, b] = new
         self._safe[b, a] = new
         touched = np.unique(np.concatenate((a, b)))
-        self._rowmin[touched] = self._safe[touched].min(axis=1)
-        self._next = float(self._rowmin[movers].min())
+        self._rowmin[touched] = _min(self._safe.take(touched, axis=0), axis=1)
+        self._next = float(_min(self._rowmin.take(movers)))
 
 
 def build_snapshot(
@@ -400,6 +422,8 @@ class _Run:
         self.world = _World(start)
         self.offsets = frame_offsets(rng_frames, n, cfg.frame_offset_m)
         self._offset_rows = list(self.offsets)  # one view per robot, made once
+        self._offset_c = [complex(x, y) for x, y in self.offsets.tolist()] if n >= COMPLEX_FRAME_N else None
+        """Frame offsets as complex numbers, from COMPLEX_FRAME_N robots on (see `_look`)."""
         self.scheduler: Scheduler
         if cfg.schedule is not None:
             self.scheduler = ReplayScheduler(cfg.schedule, cfg.model)
@@ -440,6 +464,7 @@ class _Run:
         self.delta_m = cfg.delta_m
         self._sorted_version: tuple[int, float | None] = (-1, None)
         self._order = np.lexsort((start[:, 1], start[:, 0]))
+        self._points = self.world.pos.take(self._order, axis=0)
 
     # -- time and faults -------------------------------------------------------------------------
     def _advance(self, t: float) -> None:
@@ -464,9 +489,7 @@ class _Run:
             self.sep.advance(nxt)
             self.t = max(self.t, nxt)
             if kind == "end":
-                t_end, r, seq = heapq.heappop(self.move_ends)
-                if seq == self.move_seq[r] and self.phase[r] == MOVING and not self.crashed[r]:
-                    self._end_move(r, t_end)
+                self._end_due(heapq.heappop(self.move_ends))
             elif kind == "crash":
                 t_c, r = self.crash_at_t.pop(0)
                 self._crash(r, t_c)
@@ -504,7 +527,12 @@ class _Run:
         if self.tracing:
             self.sink.emit({"t": t, "event": "corrupt", "robot": r, "case": case})
 
-    def _end_move(self, r: int, t: float) -> None:
+    def _end_due(self, end: tuple[float, int, int]) -> None:
+        """A Move end popped from `move_ends`: time moves on to it; the Move ends unless superseded."""
+        t, r, seq = end
+        self.t = max(self.t, t)
+        if seq != self.move_seq[r] or self.phase[r] != MOVING or self.crashed[r]:
+            return
         w = self.world
         w.stop(r, w.mv_to[r])
         self.phase[r] = WAIT
@@ -518,21 +546,21 @@ class _Run:
     def _sorted(self, now: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Lexicographic (x, y) order of `now` and the points in it, updated from the previous order:
         between two Looks few robots pass one another, and a strictly increasing x makes the order
-        the lexsort's."""
+        the lexsort's. Kept until the next change of motion (or, while anyone moves, of time)."""
         w = self.world
-        order = self._order
-        points = now[order]
         key = (w.version, t if w.n_moving else None)
         if key == self._sorted_version:
-            return order, points
+            return self._order, self._points
+        order = self._order
+        points = now.take(order, axis=0)  # what now[order] gives, without fancy indexing's overhead
         xs = points[:, 0]
-        if len(xs) > 1 and not (xs[1:] > xs[:-1]).all():
+        if len(xs) > 1 and np.count_nonzero(xs[1:] <= xs[:-1]):
             perm = np.argsort(xs, kind="stable")
-            order, xs = order[perm], xs[perm]
-            if not (xs[1:] > xs[:-1]).all():  # equal x: y decides, as in the lexsort
+            order, xs = order.take(perm), xs.take(perm)
+            if np.count_nonzero(xs[1:] <= xs[:-1]):  # equal x: y decides, as in the lexsort
                 order = np.lexsort((now[:, 1], now[:, 0]))
-            points = now[order]
-        self._order = order
+            points = now.take(order, axis=0)
+        self._order, self._points = order, points
         self._sorted_version = key
         return order, points
 
@@ -546,7 +574,11 @@ class _Run:
         order, points = self._sorted(now, t)
         offset = self._offset_rows[r]
         if self.plain_snapshots:
-            snapshot = Snapshot(points - offset, now[r] - offset, _NONE, _NONE)
+            if self._offset_c is None:
+                seen = points - offset
+            else:  # the same subtractions, per (x, y) pair in one inner loop (no broadcast over pairs)
+                seen = (points.view(np.complex128) - self._offset_c[r]).view(np.float64)
+            snapshot = Snapshot(seen, now[r] - offset, _NONE, _NONE)
         else:
             snapshot, order = build_snapshot(now, r, offset, order, self.sensing_range_m, self.obstacles,
                                              self.path)
@@ -672,6 +704,9 @@ class _Run:
             last_look_t: float | None = None
             next_event, crashed, crash_at_a = self.scheduler.next_event, self.crashed, self.crash_at_a
             budget = cfg.activations
+            ends = self.move_ends
+            # nothing but Move ends to apply: `_advance`'s first check inlined
+            plain = not (self.sep_on or self.crash_at_t or self.corrupt_starts)
             while True:
                 ev = next_event()
                 if ev is None:
@@ -680,7 +715,12 @@ class _Run:
                 look = kind == LOOK
                 if look and self.total_looks >= budget and not (rounds and t == last_look_t):
                     break
-                self._advance(t)
+                if plain:
+                    while ends and ends[0][0] <= t:
+                        self._end_due(heapq.heappop(ends))
+                    self.t = max(self.t, t)
+                else:
+                    self._advance(t)
                 if look:
                     last_look_t = t
                     if crash_at_a:
@@ -712,15 +752,22 @@ class _Run:
     def _drain(self) -> None:
         """After the last Look: let robots that have looked complete Compute and Move (no new Looks)."""
         budget = 100 * self.cfg.n + 100
-        while LOOKED in self.phase and budget > 0:
+        phase = self.phase
+        # the robots still LOOKED: only a Move, and a crash its _advance applies, change the set
+        looked = {r for r, p in enumerate(phase) if p == LOOKED}
+        crashes = len(self.crash_log)
+        while looked and budget > 0:
             budget -= 1
             ev = self.scheduler.next_event()
             if ev is None:
                 break
-            if ev.kind == LOOK or self.crashed[ev.robot] or self.phase[ev.robot] != LOOKED:
+            if ev.kind == LOOK or self.crashed[ev.robot] or phase[ev.robot] != LOOKED:
                 continue
             self._advance(ev.t)
             self._compute_and_move(ev.robot, ev.t, ev.t_end, ev.fraction)
+            looked.discard(ev.robot)
+            if len(self.crash_log) != crashes:
+                looked, crashes = {r for r in looked if phase[r] == LOOKED}, len(self.crash_log)
 
     def _summary(self, wall_s: float) -> dict[str, Any]:
         cfg = self.cfg

@@ -18,8 +18,12 @@ from flock_mav.schedule.events import LOOK, MOVE, ScheduleEvent
 from flock_mav.schedule.kbound import LookLedger
 
 _NAN = float("nan")
-_event = ScheduleEvent._make
+_NEG_INF = float("-inf")
+_POS_INF = float("inf")
+_new = tuple.__new__  # what ScheduleEvent._make calls, without its Python frame
 
+MIN_DRAW = 1e-6
+"""Durations are at least this (before the wait factor): no robot does two things at one instant."""
 SLOW_FACTOR = 1e3
 """A `slow` robot's waits are this many times longer: it Looks only when the k-bound forces it."""
 
@@ -49,6 +53,7 @@ class AsyncScheduler:
         self._ledger = LookLedger(n, k)
         self._k = k
         self._means = (mean_wait, mean_compute, mean_move)
+        self._compute_mean = mean_compute * (20.0 if self._kind == "long-compute" else 1.0)
         self._stop_p = stop_probability
         self._speed = np.exp(rng.uniform(0.0, np.log(max(speed_spread, 1.0)), size=n)).tolist()
         self._groups: list[list[int]] = self._make_groups(n)
@@ -63,6 +68,9 @@ class AsyncScheduler:
         self._burst = (0, 0)
         self._factor = [self._wait_factor(g) for g in range(len(self._groups))]
         """Each group's wait factor, except under `burst`, where it changes with the burster."""
+        self._state = (self._heap, self._ledger, self._groups, self._token, self._ledger.thr, self._ledger._order,
+                       self._factor, self._kind == "burst")
+        """What next_event reads, in one attribute: these objects are only ever changed in place."""
         for g in range(len(self._groups)):
             self._push(float(rng.exponential(mean_wait)) * self._wait_factor(g), g, LOOK)
 
@@ -86,15 +94,10 @@ class AsyncScheduler:
             return 0.01 if lead == self._burst[0] else 100.0
         return 1.0 / self._speed[lead]
 
-    def _draw(self, mean: float, g: int) -> float:
-        i = self._exp_i
-        if i >= len(self._exp):
-            self._exp = self._rng.exponential(1.0, size=4096).tolist()
-            i = 0
-        self._exp_i = i + 1
-        x = self._exp[i] * mean
-        # strictly positive so that no robot does two things at one instant
-        return (x if x > 1e-6 else 1e-6) * (self._factor[g] if self._kind != "burst" else self._wait_factor(g))
+    def _refill(self) -> int:
+        """A fresh batch of unit exponential draws (the durations' source); the index to read next."""
+        self._exp = self._rng.exponential(1.0, size=4096).tolist()
+        return 0
 
     def retire(self, robot: int) -> None:
         self._ledger.retire(robot)
@@ -122,67 +125,115 @@ class AsyncScheduler:
     def _unblock(self, t: float, everyone: bool = False) -> None:
         """Release blocked groups whose Look the k-bound now allows (only possible once the
         robot that looked longest ago has looked, which raises the ledger's oldest time)."""
-        limit = float("inf") if everyone else self._ledger.oldest()
+        ledger, blocked, waiting, tokens = self._ledger, self._blocked, self._blocked_heap, self._token
+        limit = float("inf") if everyone else ledger.oldest()
+        # strictly after t: a Look at the same instant would share i's interval end
+        soon = math.nextafter(t, math.inf)
         deferred = []
-        while self._blocked_heap and self._blocked_heap[0][0] <= limit:
-            key, g = heapq.heappop(self._blocked_heap)
-            if g not in self._blocked:
+        while waiting and waiting[0][0] <= limit:
+            key, g = heapq.heappop(waiting)
+            if g not in blocked:
                 continue
             members = self._groups[g]
             if not members:
-                self._blocked.discard(g)
-            elif all(self._ledger.may_look(r) for r in members):
-                self._blocked.discard(g)
-                # strictly after t: a Look at the same instant would share i's interval end
-                self._push(math.nextafter(t, math.inf), g, LOOK)
+                blocked.discard(g)
+            elif (ledger.may_look(members[0]) if len(members) == 1 else all(ledger.may_look(r) for r in members)):
+                blocked.discard(g)
+                self._seq += 1  # `_push`, inlined
+                tokens[g] += 1
+                heapq.heappush(self._heap, (soon, self._seq, g, LOOK, tokens[g]))
             else:
                 deferred.append((key, g))
         for item in deferred:
             heapq.heappush(self._blocked_heap, item)
 
     def next_event(self) -> ScheduleEvent | None:
-        heap, ledger, groups, tokens = self._heap, self._ledger, self._groups, self._token
-        while not self._out:
+        """The next Look or Move start. Runs twice per activation, so `_push`, the duration draws (unit
+        exponentials times a mean, at least MIN_DRAW, times the group's wait factor), the early-stop
+        draw and LookLedger.may_look are written out here."""
+        if self._out:
+            return self._out.pop(0)
+        heap, ledger, groups, tokens, thr, order, factors, burst = self._state
+        pop, push = heapq.heappop, heapq.heappush
+        while True:
             if not heap:
                 return None
-            t, _, g, kind, token = heapq.heappop(heap)
+            t, _, g, kind, token = pop(heap)
             members = groups[g]
             if token != tokens[g] or not members:
                 continue
-            wait, compute, move = self._means
             single = len(members) == 1  # then the one event is returned at once, never held in _out
             if kind == LOOK:
-                if not (ledger.may_look(members[0]) if single else all(ledger.may_look(r) for r in members)):
-                    self._block(g)
-                    continue
-                oldest = ledger.oldest()
-                ledger.record(members, t)
                 if single:
-                    ev = _event((t, LOOK, members[0], _NAN, 1.0))
+                    r = members[0]
+                    first, oldest = next(iter(order.items()))  # r is live, so the ledger is not empty
+                    key = thr[r]
+                    if key != _NEG_INF:  # else fewer than k Looks: always allowed
+                        other = oldest
+                        if first == r:
+                            other = _POS_INF
+                            for i, last in order.items():
+                                if i != r:
+                                    other = last
+                                    break
+                        if key > other:
+                            self._blocked.add(g)
+                            push(self._blocked_heap, (key, g))
+                            continue
+                    ledger.record_one(r, t)
+                    ev = _new(ScheduleEvent, (t, LOOK, r, _NAN, 1.0))
+                    # only the robot that looked longest ago can raise the ledger's oldest time
+                    raised = first == r and next(iter(order.values())) != oldest
                 else:
-                    self._out = [_event((t, LOOK, r, _NAN, 1.0)) for r in members]
-                factor = 20.0 if self._kind == "long-compute" else 1.0
-                self._push(t + self._draw(compute * factor, g), g, MOVE)
-                if self._kind == "burst" and members[0] == self._burst[0]:
+                    if not all(ledger.may_look(r) for r in members):
+                        self._block(g)
+                        continue
+                    oldest = next(iter(order.values()), _POS_INF)
+                    ledger.record(members, t)
+                    self._out = [_new(ScheduleEvent, (t, LOOK, r, _NAN, 1.0)) for r in members]
+                    raised = next(iter(order.values()), _POS_INF) != oldest
+                i = self._exp_i
+                if i >= len(self._exp):
+                    i = self._refill()
+                self._exp_i = i + 1
+                x = self._exp[i] * self._compute_mean
+                x = (x if x > MIN_DRAW else MIN_DRAW) * (self._wait_factor(g) if burst else factors[g])
+                self._seq += 1
+                tokens[g] += 1
+                push(heap, (t + x, self._seq, g, MOVE, tokens[g]))
+                if burst and members[0] == self._burst[0]:
                     robot, done = self._burst
                     self._burst = (robot, done + 1)
                     if done + 1 >= self._k:
                         self._next_burster()
                         self._reschedule_waits(t)
-                if ledger.oldest() != oldest:
+                if raised:
                     self._unblock(t)
             else:
-                t_end = t + self._draw(move, g)
+                i = self._exp_i
+                if i >= len(self._exp):
+                    i = self._refill()
+                x = self._exp[i] * self._means[2]
+                t_end = t + (x if x > MIN_DRAW else MIN_DRAW) * (self._wait_factor(g) if burst else factors[g])
                 self._ready_at[g] = t_end
-                fraction = self._fraction()
+                stop_p = self._stop_p
+                fraction = float(self._rng.random()) if stop_p > 0 and self._rng.random() < stop_p else 1.0
                 if single:
-                    ev = _event((t, MOVE, members[0], t_end, fraction))
+                    ev = _new(ScheduleEvent, (t, MOVE, members[0], t_end, fraction))
                 else:
-                    self._out = [_event((t, MOVE, r, t_end, fraction)) for r in members]
-                self._push(t_end + self._draw(wait, g), g, LOOK)
+                    self._out = [_new(ScheduleEvent, (t, MOVE, r, t_end, fraction)) for r in members]
+                i += 1
+                if i >= len(self._exp):
+                    i = self._refill()
+                self._exp_i = i + 1
+                x = self._exp[i] * self._means[0]
+                x = (x if x > MIN_DRAW else MIN_DRAW) * (self._wait_factor(g) if burst else factors[g])
+                self._seq += 1
+                tokens[g] += 1
+                push(heap, (t_end + x, self._seq, g, LOOK, tokens[g]))
             if single:
                 return ev
-        return self._out.pop(0)
+            return self._out.pop(0)
 
     def _reschedule_waits(self, t: float) -> None:
         """Burst handover: pull the new burster's pending Look forward."""
@@ -192,8 +243,3 @@ class AsyncScheduler:
         if pending and pending[0][3] == LOOK and g not in self._blocked:
             soonest = max(math.nextafter(t, math.inf), self._ready_at[g])
             self._push(max(soonest, min(pending[0][0], t + 0.01)), g, LOOK)
-
-    def _fraction(self) -> float:
-        if self._stop_p > 0 and self._rng.random() < self._stop_p:
-            return float(self._rng.random())
-        return 1.0
