@@ -380,8 +380,15 @@ class Simulation:
             except OSError:
                 return  # e.g. an ICMP error surfaced on this socket; UDP carries on
             self._before_deliver(i)
-            for d in self.ports[i][link].deliver(data, addr):  # its security pairs the sender, or not
-                self._to_inbox(i, link, d)
+            port = self.ports[i][link]
+            # a link with a fault layer (a Lossy's draws, a Delayed's queue) handles at once, as one by one:
+            # holding would move its draws against other vehicles' replies, so the same seed lost others
+            held = port.top is port.endpoint
+            for d in port.deliver(data, addr):  # its security pairs the sender, or not
+                if held:
+                    self._to_inbox(i, link, d)
+                else:
+                    self._datagram(i, link, d)
 
     def _out_in(self, out: GcsOut) -> None:
         """A ground-station out's datagrams: each frame to the vehicle it targets (every vehicle if none)."""
@@ -392,10 +399,12 @@ class Simulation:
                 return
             except OSError:
                 return
+            # handled at once, after what was held: refusals are answered on the out's one socket as they
+            # are judged, so the answers leave in the order of the station's frames
+            self._handle_inbox()
             for i, frames in out.receive(data, addr).items():
-                self._before_deliver(i)
                 for d in self.ports[i][LINK_GROUND].deliver_from(frames, out.security[i], out.send):
-                    self._to_inbox(i, LINK_GROUND, d)
+                    self._datagram(i, LINK_GROUND, d)
 
     def _swarm_in(self, sock: socket.socket, i: int) -> None:
         """What an agent sends on its swarm connection only tells the radio where to deliver (if it passes

@@ -8,6 +8,8 @@ from __future__ import annotations
 import hashlib
 import math
 import random
+import socket
+import time
 
 import numpy as np
 from test_sim_frame_digest import HOVER_DIGEST, SIM_S, _hover_script
@@ -16,7 +18,7 @@ from test_sim_inbound import _datagrams
 from flock_mav.protocol import codec
 from flock_mav.protocol.dialect import mavlink as M
 from sim_vehicle import core as core_module
-from sim_vehicle.config import Schedule, SimConfig
+from sim_vehicle.config import Schedule, Security, SimConfig
 from sim_vehicle.sim import Simulation
 from sim_vehicle.testing import record_every_link
 
@@ -143,3 +145,76 @@ def test_bulk_hovering_fleet_is_bit_identical_to_the_recorded_one(monkeypatch):
     sim.close()
     assert len(taken) == SIM_S * 2
     assert h.hexdigest() == HOVER_DIGEST
+
+
+def _home_request(ch: codec.Channel, sysid: int) -> bytes:
+    return ch.pack("COMMAND_LONG", target_system=sysid, target_component=1, command=M.MAV_CMD_GET_HOME_POSITION,
+                   confirmation=0, param1=0, param2=0, param3=0, param4=0, param5=0, param6=0, param7=0)
+
+
+def _lossy_flight(together: bool) -> list[list[bytes]]:
+    """Two vehicles whose ground links lose half their packets (one random stream for every packet, either
+    way), asked for their home 20 times over real UDP: both requests in one poll, or one poll each."""
+    sim = Simulation(SimConfig(count=2, start="hover", speedup=math.inf, seed=7), epoch_us=1_700_000_000_000_000)
+    cli = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        recs = record_every_link(sim)
+        for i in range(2):
+            sim.set_link_fault(i, [0], drop=0.5, delay_s=0.0)
+        gcs = codec.Channel(255, 190)
+        cli.bind(("127.0.0.1", 0))
+        ports = [sim._endpoints[i][0].port for i in range(2)]
+        sysids = [int(s) for s in sim.core.sysids]
+        for _ in range(20):
+            for i in range(2):
+                cli.sendto(_home_request(gcs, sysids[i]), ("127.0.0.1", ports[i]))
+                if not together:
+                    time.sleep(0.02)
+                    sim.poll_io(0.0)
+            if together:
+                time.sleep(0.02)
+                sim.poll_io(0.0)
+        return [list(r.datagrams) for r in recs]
+    finally:
+        cli.close()
+        sim.close()
+
+
+def test_a_lossy_link_loses_the_same_packets_whether_requests_share_a_poll_or_not():
+    """A faulted link's datagrams are handled as they arrive, not held to the poll's end: each request's reply
+    draws its loss right after the request, so the same seed loses the same packets either way."""
+    together, apart = _lossy_flight(True), _lossy_flight(False)
+    assert sum(map(len, together)) > 0
+    assert together == apart
+
+
+def test_a_ground_stations_answers_leave_its_socket_in_the_order_of_its_frames():
+    """One datagram through --out with a command for vehicle 1 (from SYSID_MYGCS: taken) and one for vehicle 2
+    from a stranger (SYSID_ENFORCE: refused at the link): the ACCEPTED answer leaves first, as the frames came."""
+    gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    gcs.bind(("127.0.0.1", 0))
+    gcs.settimeout(0.5)
+    cfg = SimConfig(count=2, start="hover", speedup=math.inf, outs=(("127.0.0.1", gcs.getsockname()[1]),),
+                    security=Security(sysid_enforce=True, sysid_mygcs=255))
+    sim = Simulation(cfg, epoch_us=1_700_000_000_000_000)
+    try:
+        sysids = [int(s) for s in sim.core.sysids]
+        taken = _home_request(codec.Channel(255, 190), sysids[0])  # SYSID_MYGCS
+        refused = _home_request(codec.Channel(200, 190), sysids[1])
+        gcs.sendto(taken + refused, ("127.0.0.1", sim._outs[0].port))
+        acks = []
+        for _ in range(5):
+            sim.poll_io(0.02)
+        parser = M.MAVLink(None)
+        parser.robust_parsing = True
+        try:
+            while len(acks) < 2:
+                for m in parser.parse_buffer(gcs.recv(65535)) or []:
+                    if m.get_type() == "COMMAND_ACK":
+                        acks.append((m.get_srcSystem(), m.result))
+        except TimeoutError:
+            pass
+        assert acks == [(sysids[0], M.MAV_RESULT_ACCEPTED), (sysids[1], M.MAV_RESULT_DENIED)]
+    finally:
+        gcs.close()
+        sim.close()
