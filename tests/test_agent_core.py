@@ -334,3 +334,16 @@ def test_memory_digest_is_the_piece_by_piece_digest_for_ft_memories_and_odd_arra
     cases.append(ft.initial_memory(ft.Params()))
     for memory in cases:
         assert memory_digest(memory) == _digest_fed_piece_by_piece(memory)
+
+
+class _BadReport(_Recorder):
+    """A plugin that breaks Report's shapes: a leader of three numbers."""
+
+    def step(self, snapshot, memory, params):
+        return StepResult(snapshot.own + [0.1, 0.0], memory + 1, Report(leader=np.array([1.0, 2.0, 3.0])))
+
+
+def test_a_report_of_the_wrong_shape_is_an_algorithm_fault_that_holds_not_the_agents_end():
+    core = _flying_core(_BadReport(), _P())
+    out = _sent(core, _snapshot_parts(1, [1.0, 2.0, -10], [[6, 2, -10]])[0], 1.0)
+    assert out == [] and core.stats.step_errors == 1 and core.stats.activations == 0

@@ -546,6 +546,7 @@ class AgentCore:
             dest = np.asarray(result.destination, dtype=np.float64)
             if dest.shape != (2,) or not (math.isfinite(dest[0]) and math.isfinite(dest[1])):
                 raise ValueError(f"non-finite destination {dest!r}")
+            _check_report(result.report)
         except Exception:  # an algorithm fault must not take the vehicle's agent down; hold instead
             self.stats.step_errors += 1
             return []
@@ -663,3 +664,18 @@ def _feed(parts: list[bytes], value: Any) -> None:
             _feed(parts, x)
     else:
         parts.append(repr(value).encode())
+
+
+def _check_report(report: Report | None) -> None:
+    """Raise ValueError unless `report` has the shapes Report documents (points (2,), sequences of pairs):
+    a plugin that breaks them is an algorithm fault (the activation holds), not the agent's end."""
+    if report is None:
+        return
+    for name in ("leader", "target"):
+        point = getattr(report, name)
+        if point is not None and np.shape(point) != (2,):
+            raise ValueError(f"report.{name} of shape {np.shape(point)}, not (2,)")
+    for name in ("rank_sequence", "suspected"):
+        points = getattr(report, name)
+        if points is not None:
+            np.asarray(points, dtype=np.float64).reshape(-1, 2)  # as _beliefs reads them; raises if it cannot
