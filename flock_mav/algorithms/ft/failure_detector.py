@@ -18,6 +18,7 @@ _NO_POINTS = np.zeros((0, 2))
 _NO_POINTS.setflags(write=False)
 _NO_COUNTS = np.zeros(0, dtype=np.int64)
 _NO_COUNTS.setflags(write=False)
+_COUNT_CAP = 2**62
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -40,6 +41,67 @@ def observe(
     `points` is the current snapshot (any order); the mask is aligned with it. O(m log m).
     """
     pts = np.asarray(points, dtype=np.float64)
+    fast = observe_list(record, pts, suspect_after, eps)
+    if fast is not None:
+        return fast[0], np.array(fast[1], dtype=bool)
+    return _observe_arrays(record, pts, suspect_after, eps)
+
+
+def observe_list(
+    record: StillnessRecord, pts: np.ndarray, suspect_after: int, eps: float = EPS_M
+) -> tuple[StillnessRecord, list[bool]] | None:
+    """`observe` with the mask as a list, or None where it leaves the case to the array pass.
+
+    numpy sorts and searches as the array pass does; the candidates found (few) are compared in
+    Python floats, the same subtraction and comparison, so the same record to the bit. It takes
+    exact positions only (no noise tolerance) and a well-formed record (else _usable repairs it):
+    numpy's per-call cost dominates at small m, and this makes a dozen calls instead of dozens.
+    """
+    if eps > EPS_M or pts.ndim != 2 or pts.shape[1] != 2:
+        return None
+    prev, counts_arr = record.points, record.still_looks
+    if not (isinstance(prev, np.ndarray) and isinstance(counts_arr, np.ndarray)
+            and prev.ndim == 2 and prev.shape[1] == 2 and counts_arr.ndim == 1
+            and prev.dtype == np.float64 and counts_arr.dtype == np.int64 and len(prev) == len(counts_arr)):
+        return None
+    m = len(pts)
+    order = np.argsort(pts[:, 0], kind="stable")
+    cur = pts[order]
+    counts = [0] * m
+    mask = [False] * m
+    if len(prev) and m:
+        px = prev[:, 0]
+        prev_counts = counts_arr.tolist()
+        if (len(prev) > 1 and bool((px[1:] < px[:-1]).any())) or min(prev_counts) < 0 or max(
+            prev_counts
+        ) >= _COUNT_CAP:
+            return None  # unsorted or negative (repaired by _usable), or a count int64 could overflow
+        cx = cur[:, 0]
+        los = np.searchsorted(px, cx - eps, side="left")
+        his = np.searchsorted(px, cx + eps, side="right")
+        hits = np.flatnonzero(his > los).tolist()
+        if hits:
+            py = prev[:, 1].tolist()
+            cy = cur[:, 1].tolist()
+            los_l, his_l, order_l = los.tolist(), his.tolist(), order.tolist()
+            for j in hits:
+                for c in range(los_l[j], his_l[j]):
+                    if abs(py[c] - cy[j]) <= eps:  # the first candidate within eps, as match_points
+                        counts[j] = count = prev_counts[c] + 1
+                        mask[order_l[j]] = count >= suspect_after
+                        break
+    if suspect_after <= 0:
+        mask = [True] * m
+    counts_out = np.array(counts, dtype=np.int64)
+    cur.setflags(write=False)
+    counts_out.setflags(write=False)
+    return StillnessRecord(cur, counts_out), mask
+
+
+def _observe_arrays(
+    record: StillnessRecord, pts: np.ndarray, suspect_after: int, eps: float
+) -> tuple[StillnessRecord, np.ndarray]:
+    """`observe` over numpy arrays: every case (noise tolerance, NaN, corrupted records)."""
     order = np.argsort(pts[:, 0], kind="stable")
     cur = pts[order]
     counts = np.zeros(len(cur), dtype=np.int64)

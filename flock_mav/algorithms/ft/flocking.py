@@ -6,6 +6,7 @@ destination, a new memory and a report. Interpretations of the thesis are in doc
 
 from __future__ import annotations
 
+import contextlib
 import math
 from dataclasses import dataclass, field
 from typing import ClassVar
@@ -14,9 +15,9 @@ import numpy as np
 
 from flock_mav.algorithms.base import Report, Snapshot, StepResult
 from flock_mav.algorithms.ft import formation, zones
-from flock_mav.algorithms.ft.failure_detector import EMPTY_RECORD, StillnessRecord, observe
+from flock_mav.algorithms.ft.failure_detector import EMPTY_RECORD, StillnessRecord, observe, observe_list
 from flock_mav.algorithms.ft.params import FTParams, check_run
-from flock_mav.algorithms.ft.ranking import lateral_move_right, rank_order
+from flock_mav.algorithms.ft.ranking import lateral_move_right, rank_indices, rank_order
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -35,6 +36,18 @@ class FTMemory:
     history: np.ndarray = field(default_factory=lambda: zones.EMPTY_HISTORY)
     waypoint: int = 0
     idle_phase: int = 0
+
+
+def _nearest_index(points: list[list[float]], ox: float, oy: float) -> int:
+    """argmin over the points of max(|x - ox|, |y - oy|), the first on a tie (finite coordinates)."""
+    with contextlib.suppress(ValueError):
+        return points.index([ox, oy])  # the first at distance 0: the snapshot holds own exactly
+    best, best_i = math.inf, 0
+    for i, (x, y) in enumerate(points):
+        d = max(abs(x - ox), abs(y - oy))
+        if d < best:
+            best, best_i = d, i
+    return best_i
 
 
 def idle_loop_sides(k: int) -> int:
@@ -62,17 +75,39 @@ class FaultTolerantTranslation:
         k, eps = params.k, params.eps_r_m
         history = zones.history_after_look(memory.history, own)
 
-        stillness, suspected = observe(memory.stillness, points, params.suspect_after, params.stillness_m)
-        me = int(np.argmin(np.abs(points - own).max(axis=1)))
-        suspected[me] = False  # a robot running this code has not crashed
-        if suspected.any():
-            correct_idx = np.flatnonzero(~suspected)
-            rank_idx = correct_idx[rank_order(points[correct_idx])]
+        listed = points.tolist()
+        ox, oy = float(own[0]), float(own[1])
+        # the scalar path wants finite coordinates (a sum is finite only if every term is; an overflow
+        # merely takes the array path) and the detector's list pass (exact positions, a sound record)
+        seen = None
+        if math.isfinite(ox + oy + sum(map(sum, listed))):
+            seen = observe_list(memory.stillness, points, params.suspect_after, params.stillness_m)
+        if seen is not None:
+            stillness, suspected_list = seen
+            me = _nearest_index(listed, ox, oy)
+            suspected_list[me] = False  # a robot running this code has not crashed
+            if any(suspected_list):
+                correct = [i for i, s in enumerate(suspected_list) if not s]
+                order = rank_indices(points[correct], [listed[i] for i in correct])
+                rank_list = [correct[t] for t in order]
+                crashed = points[[i for i, s in enumerate(suspected_list) if s]]
+            else:
+                rank_list = rank_indices(points, listed)
+                crashed = np.empty((0, 2))
+            ranked = points[rank_list]
+            rank = rank_list.index(me)
         else:
-            rank_idx = rank_order(points)
-        ranked = points[rank_idx]
-        rank = int(np.flatnonzero(rank_idx == me)[0])
-        crashed = points[suspected]
+            stillness, suspected = observe(memory.stillness, points, params.suspect_after, params.stillness_m)
+            me = int(np.argmin(np.abs(points - own).max(axis=1)))
+            suspected[me] = False
+            if suspected.any():
+                correct_idx = np.flatnonzero(~suspected)
+                rank_idx = correct_idx[rank_order(points[correct_idx])]
+            else:
+                rank_idx = rank_order(points)
+            ranked = points[rank_idx]
+            rank = int(np.flatnonzero(rank_idx == me)[0])
+            crashed = points[suspected]
         m = len(ranked)
         activations = memory.activations + 1
 

@@ -32,6 +32,43 @@ def rank_order(points: np.ndarray, eps: float = EPS_M) -> np.ndarray:
     return by_y[np.lexsort((sorted_pts[:, 0], line))]
 
 
+LIST_RANK_MAX_M = 46
+"""Up to this many points rank_order_list beats rank_order's numpy calls (measured, n = 10-100)."""
+
+
+def rank_indices(points: np.ndarray, listed: list[list[float]], eps: float = EPS_M) -> list[int]:
+    """rank_order as a list of ints, from `points` and `listed` (its tolist(), finite): Python
+    floats for small m, numpy beyond (the same indices either way)."""
+    if len(listed) <= LIST_RANK_MAX_M:
+        return rank_order_list(listed, eps)
+    return rank_order(points, eps).tolist()
+
+
+def rank_order_list(points: list[list[float]], eps: float = EPS_M) -> list[int]:
+    """rank_order over Python floats (finite coordinates), with no numpy call: the same indices.
+
+    A stable sort by decreasing y (as argsort of -y, stable), lines cut where the step between
+    neighbours exceeds eps (the same subtraction and comparison), each line stably sorted by x
+    (what lexsort does within a line).
+    """
+    if not points:
+        return []
+    ys = [q[1] for q in points]
+    by_y = sorted(range(len(points)), key=ys.__getitem__, reverse=True)  # reverse keeps ties' order
+    out: list[int] = []
+    start = 0
+    for t in range(1, len(by_y) + 1):
+        if t == len(by_y) or ys[by_y[t - 1]] - ys[by_y[t]] > eps:  # a line ends
+            if t - start == 1:
+                out.append(by_y[start])
+            else:
+                line = by_y[start:t]
+                xs = [points[i][0] for i in line]
+                out.extend(line[u] for u in sorted(range(len(line)), key=xs.__getitem__))
+            start = t
+    return out
+
+
 def tie_band_m(scale_m: float) -> float:
     """Half-width of the band around EPS_M in which a y difference may compare differently in two
     frames whose coordinates reach `scale_m` metres: 64 rounding units of that magnitude."""
