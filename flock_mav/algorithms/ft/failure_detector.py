@@ -52,10 +52,11 @@ def observe_list(
 ) -> tuple[StillnessRecord, list[bool]] | None:
     """`observe` with the mask as a list, or None where it leaves the case to the array pass.
 
-    numpy sorts and searches as the array pass does; the candidates found (few) are compared in
-    Python floats, the same subtraction and comparison, so the same record to the bit. It takes
-    exact positions only (no noise tolerance) and a well-formed record (else _usable repairs it):
-    numpy's per-call cost dominates at small m, and this makes a dozen calls instead of dozens.
+    numpy sorts, searches and checks the record's order as the array pass does; the candidates
+    found (few) are compared in Python floats, the same subtraction and comparison (NaN included),
+    so the same record to the bit. It takes exact positions only (no noise tolerance) and a
+    well-formed record (else _usable repairs it): numpy's per-call cost dominates at small m, and
+    this makes a dozen calls instead of dozens.
     """
     if eps > EPS_M or pts.ndim != 2 or pts.shape[1] != 2:
         return None

@@ -17,7 +17,7 @@ from flock_mav.algorithms.base import Report, Snapshot, StepResult
 from flock_mav.algorithms.ft import formation, zones
 from flock_mav.algorithms.ft.failure_detector import EMPTY_RECORD, StillnessRecord, observe, observe_list
 from flock_mav.algorithms.ft.params import FTParams, check_run
-from flock_mav.algorithms.ft.ranking import lateral_move_right, rank_indices, rank_order
+from flock_mav.algorithms.ft.ranking import LIST_RANK_MAX_M, lateral_move_right, rank_order, rank_order_list
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -75,29 +75,29 @@ class FaultTolerantTranslation:
         k, eps = params.k, params.eps_r_m
         history = zones.history_after_look(memory.history, own)
 
-        listed = points.tolist()
+        seen = observe_list(memory.stillness, points, params.suspect_after, params.stillness_m)
         ox, oy = float(own[0]), float(own[1])
-        # the scalar path wants finite coordinates (a sum is finite only if every term is; an overflow
-        # merely takes the array path) and the detector's list pass (exact positions, a sound record)
-        seen = None
-        if math.isfinite(ox + oy + sum(map(sum, listed))):
-            seen = observe_list(memory.stillness, points, params.suspect_after, params.stillness_m)
-        if seen is not None:
+        # the scalar path: for small m, with finite coordinates (a sum is finite only if every term
+        # is; an overflow merely takes the array path)
+        listed = points.tolist() if len(points) <= LIST_RANK_MAX_M else None
+        if seen is not None and listed is not None and math.isfinite(ox + oy + sum(map(sum, listed))):
             stillness, suspected_list = seen
             me = _nearest_index(listed, ox, oy)
             suspected_list[me] = False  # a robot running this code has not crashed
             if any(suspected_list):
                 correct = [i for i, s in enumerate(suspected_list) if not s]
-                order = rank_indices(points[correct], [listed[i] for i in correct])
-                rank_list = [correct[t] for t in order]
+                rank_list = [correct[t] for t in rank_order_list([listed[i] for i in correct])]
                 crashed = points[[i for i, s in enumerate(suspected_list) if s]]
             else:
-                rank_list = rank_indices(points, listed)
+                rank_list = rank_order_list(listed)
                 crashed = np.empty((0, 2))
             ranked = points[rank_list]
             rank = rank_list.index(me)
         else:
-            stillness, suspected = observe(memory.stillness, points, params.suspect_after, params.stillness_m)
+            if seen is None:
+                stillness, suspected = observe(memory.stillness, points, params.suspect_after, params.stillness_m)
+            else:
+                stillness, suspected = seen[0], np.array(seen[1], dtype=bool)
             me = int(np.argmin(np.abs(points - own).max(axis=1)))
             suspected[me] = False
             if suspected.any():

@@ -36,14 +36,6 @@ LIST_RANK_MAX_M = 46
 """Up to this many points rank_order_list beats rank_order's numpy calls (measured, n = 10-100)."""
 
 
-def rank_indices(points: np.ndarray, listed: list[list[float]], eps: float = EPS_M) -> list[int]:
-    """rank_order as a list of ints, from `points` and `listed` (its tolist(), finite): Python
-    floats for small m, numpy beyond (the same indices either way)."""
-    if len(listed) <= LIST_RANK_MAX_M:
-        return rank_order_list(listed, eps)
-    return rank_order(points, eps).tolist()
-
-
 def rank_order_list(points: list[list[float]], eps: float = EPS_M) -> list[int]:
     """rank_order over Python floats (finite coordinates), with no numpy call: the same indices.
 
@@ -55,10 +47,12 @@ def rank_order_list(points: list[list[float]], eps: float = EPS_M) -> list[int]:
         return []
     ys = [q[1] for q in points]
     by_y = sorted(range(len(points)), key=ys.__getitem__, reverse=True)  # reverse keeps ties' order
+    m = len(by_y)
+    ys_s = [ys[i] for i in by_y]
     out: list[int] = []
     start = 0
-    for t in range(1, len(by_y) + 1):
-        if t == len(by_y) or ys[by_y[t - 1]] - ys[by_y[t]] > eps:  # a line ends
+    for t in range(1, m + 1):
+        if t == m or ys_s[t - 1] - ys_s[t] > eps:  # a line ends
             if t - start == 1:
                 out.append(by_y[start])
             else:

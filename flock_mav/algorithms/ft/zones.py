@@ -398,7 +398,7 @@ def _nearest_feasible(
             t = min(max(vx * ux + vy * uy, least), length)
             if math.hypot(vx - t * ux, vy - t * uy) > within:
                 return None
-        if backtrack and any(v > _BACKTRACK_COS for rows in backtrack for v in rows[j]):
+        if backtrack and any(max(rows[j]) > _BACKTRACK_COS for rows in backtrack):  # finite: max is any
             length = min(length, 0.0)  # what _history_limits gives a backtracking direction
         for lim in limits:
             length = lim.limit(j, length)
@@ -635,7 +635,10 @@ def history_after_look(history: np.ndarray, own: np.ndarray) -> np.ndarray:
     A history of the wrong shape (corrupted memory, thesis ch. 6) is dropped.
     """
     history = np.asarray(history, dtype=np.float64)
-    if history.ndim != 3 or history.shape[1:] != (2, 2) or not np.isfinite(history).all():
+    if history.ndim != 3 or history.shape[1:] != (2, 2):
+        return _NO_SEGMENTS
+    # a finite sum needs every term finite (an overflow only sends it to the elementwise check)
+    if not math.isfinite(sum(history.ravel().tolist())) and not np.isfinite(history).all():
         return _NO_SEGMENTS
     if len(history) == 0:
         return history
