@@ -80,18 +80,18 @@ class FaultTolerantTranslation:
         # the scalar path: for small m, with finite coordinates (a sum is finite only if every term
         # is; an overflow merely takes the array path)
         listed = points.tolist() if len(points) <= LIST_RANK_MAX_M else None
-        if seen is not None and listed is not None and math.isfinite(ox + oy + sum(map(sum, listed))):
+        if seen is not None and listed is not None and math.isfinite(ox + oy + sum(points.ravel().tolist())):
             stillness, suspected_list = seen
             me = _nearest_index(listed, ox, oy)
             suspected_list[me] = False  # a robot running this code has not crashed
             if any(suspected_list):
                 correct = [i for i, s in enumerate(suspected_list) if not s]
                 rank_list = [correct[t] for t in rank_order_list([listed[i] for i in correct])]
-                crashed = points[[i for i, s in enumerate(suspected_list) if s]]
+                crashed = points.take([i for i, s in enumerate(suspected_list) if s], axis=0)
             else:
                 rank_list = rank_order_list(listed)
                 crashed = np.empty((0, 2))
-            ranked = points[rank_list]
+            ranked = points.take(rank_list, axis=0)  # as points[rank_list], with less overhead
             rank = rank_list.index(me)
         else:
             if seen is None:
@@ -119,7 +119,8 @@ class FaultTolerantTranslation:
 
         targets = formation.formation_targets(ranked[0], m, params.d_m)
         errors = formation.target_errors(ranked, targets)
-        formed = bool((errors <= eps).all())
+        error_list = errors.tolist()
+        formed = all(e <= eps for e in error_list)  # as (errors <= eps).all(), NaN included
         idle_phase = memory.idle_phase
         values: dict[str, float | int | str | bool] = {
             "rank": rank + 1,
@@ -154,7 +155,7 @@ class FaultTolerantTranslation:
                 max_len, floor, phase = length, length / 8, "formed"
             else:
                 goal = targets[rank]
-                max_len = float(errors[rank])
+                max_len = error_list[rank]
                 floor = zone.radius_m / 8
                 phase = "follower"
             choice = zones.choose_destination(
