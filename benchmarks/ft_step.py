@@ -115,7 +115,7 @@ def main() -> None:
         return
     print("CPU microseconds per F_T step (process time, best of 5)")
     print(f"{'scene':>8} {'n':>5} {'us/activation':>14} {'us/(n log2 n)':>14} {'target':>10}")
-    for scene, sizes in (("formed", (10, 30, 100)), ("forming", (20, 30, 100))):
+    for scene, sizes in (("formed", (10, 30, 100)), ("forming", (10, 20, 30, 100))):
         for n in sizes:
             us = bench(scene, n)
             target = f"< {TARGET_US_AT_30:.0f}" if n == 30 else ""

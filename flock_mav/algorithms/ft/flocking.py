@@ -119,8 +119,7 @@ class FaultTolerantTranslation:
 
         targets = formation.formation_targets(ranked[0], m, params.d_m)
         errors = formation.target_errors(ranked, targets)
-        error_list = errors.tolist()
-        formed = all(e <= eps for e in error_list)  # as (errors <= eps).all(), NaN included
+        formed = bool((errors <= eps).all())
         idle_phase = memory.idle_phase
         values: dict[str, float | int | str | bool] = {
             "rank": rank + 1,
@@ -155,7 +154,7 @@ class FaultTolerantTranslation:
                 max_len, floor, phase = length, length / 8, "formed"
             else:
                 goal = targets[rank]
-                max_len = error_list[rank]
+                max_len = float(errors[rank])
                 floor = zone.radius_m / 8
                 phase = "follower"
             choice = zones.choose_destination(
