@@ -56,7 +56,7 @@ def observe_list(
     found (few) are compared in Python floats, the same subtraction and comparison (NaN included),
     so the same record to the bit. It takes exact positions only (no noise tolerance) and a
     well-formed record (else _usable repairs it): numpy's per-call cost dominates at small m, and
-    this makes a dozen calls instead of dozens.
+    this makes about 15 calls where the array pass makes dozens.
     """
     if eps > EPS_M or pts.ndim != 2 or pts.shape[1] != 2:
         return None
