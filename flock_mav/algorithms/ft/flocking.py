@@ -6,6 +6,7 @@ destination, a new memory and a report. Interpretations of the thesis are in doc
 
 from __future__ import annotations
 
+import contextlib
 import math
 from dataclasses import dataclass, field
 from typing import ClassVar
@@ -14,9 +15,9 @@ import numpy as np
 
 from flock_mav.algorithms.base import Report, Snapshot, StepResult
 from flock_mav.algorithms.ft import formation, zones
-from flock_mav.algorithms.ft.failure_detector import EMPTY_RECORD, StillnessRecord, observe
+from flock_mav.algorithms.ft.failure_detector import EMPTY_RECORD, StillnessRecord, observe, observe_list
 from flock_mav.algorithms.ft.params import FTParams, check_run
-from flock_mav.algorithms.ft.ranking import lateral_move_right, rank_order
+from flock_mav.algorithms.ft.ranking import LIST_RANK_MAX_M, lateral_move_right, rank_order, rank_order_list
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -35,6 +36,18 @@ class FTMemory:
     history: np.ndarray = field(default_factory=lambda: zones.EMPTY_HISTORY)
     waypoint: int = 0
     idle_phase: int = 0
+
+
+def _nearest_index(points: list[list[float]], ox: float, oy: float) -> int:
+    """argmin over the points of max(|x - ox|, |y - oy|), the first on a tie (finite coordinates)."""
+    with contextlib.suppress(ValueError):
+        return points.index([ox, oy])  # the first at distance 0: the snapshot holds own exactly
+    best, best_i = math.inf, 0
+    for i, (x, y) in enumerate(points):
+        d = max(abs(x - ox), abs(y - oy))
+        if d < best:
+            best, best_i = d, i
+    return best_i
 
 
 def idle_loop_sides(k: int) -> int:
@@ -62,17 +75,39 @@ class FaultTolerantTranslation:
         k, eps = params.k, params.eps_r_m
         history = zones.history_after_look(memory.history, own)
 
-        stillness, suspected = observe(memory.stillness, points, params.suspect_after, params.stillness_m)
-        me = int(np.argmin(np.abs(points - own).max(axis=1)))
-        suspected[me] = False  # a robot running this code has not crashed
-        if suspected.any():
-            correct_idx = np.flatnonzero(~suspected)
-            rank_idx = correct_idx[rank_order(points[correct_idx])]
+        seen = observe_list(memory.stillness, points, params.suspect_after, params.stillness_m)
+        ox, oy = float(own[0]), float(own[1])
+        # the scalar path: for small m, with finite coordinates (a sum is finite only if every term
+        # is; an overflow merely takes the array path)
+        listed = points.tolist() if len(points) <= LIST_RANK_MAX_M else None
+        if seen is not None and listed is not None and math.isfinite(ox + oy + sum(points.ravel().tolist())):
+            stillness, suspected_list = seen
+            me = _nearest_index(listed, ox, oy)
+            suspected_list[me] = False  # a robot running this code has not crashed
+            if any(suspected_list):
+                correct = [i for i, s in enumerate(suspected_list) if not s]
+                rank_list = [correct[t] for t in rank_order_list([listed[i] for i in correct])]
+                crashed = points.take([i for i, s in enumerate(suspected_list) if s], axis=0)
+            else:
+                rank_list = rank_order_list(listed)
+                crashed = np.empty((0, 2))
+            ranked = points.take(rank_list, axis=0)  # as points[rank_list], with less overhead
+            rank = rank_list.index(me)
         else:
-            rank_idx = rank_order(points)
-        ranked = points[rank_idx]
-        rank = int(np.flatnonzero(rank_idx == me)[0])
-        crashed = points[suspected]
+            if seen is None:
+                stillness, suspected = observe(memory.stillness, points, params.suspect_after, params.stillness_m)
+            else:
+                stillness, suspected = seen[0], np.array(seen[1], dtype=bool)
+            me = int(np.argmin(np.abs(points - own).max(axis=1)))
+            suspected[me] = False
+            if suspected.any():
+                correct_idx = np.flatnonzero(~suspected)
+                rank_idx = correct_idx[rank_order(points[correct_idx])]
+            else:
+                rank_idx = rank_order(points)
+            ranked = points[rank_idx]
+            rank = int(np.flatnonzero(rank_idx == me)[0])
+            crashed = points[suspected]
         m = len(ranked)
         activations = memory.activations + 1
 

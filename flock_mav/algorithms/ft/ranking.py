@@ -32,6 +32,37 @@ def rank_order(points: np.ndarray, eps: float = EPS_M) -> np.ndarray:
     return by_y[np.lexsort((sorted_pts[:, 0], line))]
 
 
+LIST_RANK_MAX_M = 46
+"""Up to this many points rank_order_list beats rank_order's numpy calls (measured, n = 10-100)."""
+
+
+def rank_order_list(points: list[list[float]], eps: float = EPS_M) -> list[int]:
+    """rank_order over Python floats (finite coordinates), with no numpy call: the same indices.
+
+    A stable sort by decreasing y (as argsort of -y, stable), lines cut where the step between
+    neighbours exceeds eps (the same subtraction and comparison), each line stably sorted by x
+    (what lexsort does within a line).
+    """
+    if not points:
+        return []
+    ys = [q[1] for q in points]
+    by_y = sorted(range(len(points)), key=ys.__getitem__, reverse=True)  # reverse keeps ties' order
+    m = len(by_y)
+    ys_s = [ys[i] for i in by_y]
+    out: list[int] = []
+    start = 0
+    for t in range(1, m + 1):
+        if t == m or ys_s[t - 1] - ys_s[t] > eps:  # a line ends
+            if t - start == 1:
+                out.append(by_y[start])
+            else:
+                line = by_y[start:t]
+                xs = [points[i][0] for i in line]
+                out.extend(line[u] for u in sorted(range(len(line)), key=xs.__getitem__))
+            start = t
+    return out
+
+
 def tie_band_m(scale_m: float) -> float:
     """Half-width of the band around EPS_M in which a y difference may compare differently in two
     frames whose coordinates reach `scale_m` metres: 64 rounding units of that magnitude."""
