@@ -50,3 +50,19 @@ def test_first_try_picks_what_the_full_search_picks(monkeypatch: pytest.MonkeyPa
         assert fast.destination.tobytes() == full.destination.tobytes(), j
         first_try += fast.fallback == 0
     assert first_try > 1000  # the first try decided most searches
+
+
+@pytest.mark.parametrize("where", ["neighbour", "crashed", "goal"])
+def test_a_nan_anywhere_gives_the_full_searchs_choice(where: str) -> None:
+    """A NaN in the zone (a neighbour at NaN gives a NaN bound), a crashed point or the goal: NaN comparisons are
+    False, so the first try would wave through what numpy's minimum refuses; it leaves such a search to numpy."""
+    own = np.array([0.0, 0.0])
+    nan = np.array([np.nan, np.nan])
+    neighbour = nan if where == "neighbour" else np.array([0.3, 0.0])
+    goal = np.array([np.nan, 0.05]) if where == "goal" else np.array([0.0, 0.05])
+    crashed = np.array([[np.nan, 0.004]]) if where == "crashed" else np.array([[0.0, 0.004]])
+    zone = zones.movement_zone(own, neighbour, None, 0.2, 1)
+    kw = dict(max_len=0.05, floor=0.0, crashed=crashed, clearance=0.002, history=np.zeros((0, 2, 2)))
+    fast, full = zones.choose_destination(own, zone, goal, **kw), zones.choose_destination(own, zone, goal,
+                                                                                           fast=False, **kw)
+    assert np.array_equal(fast.destination, full.destination, equal_nan=True) and fast.fallback == full.fallback

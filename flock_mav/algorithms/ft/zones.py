@@ -350,8 +350,10 @@ def _nearest_feasible(
     bounds = zone.bounds.tolist()
     dots = (dirs @ zone.normals.T).tolist() if bounds else None
     segs = history.tolist()
-    if not math.isfinite(ox + oy + gx + gy + sum(v for seg in segs for q in seg for v in q)):
-        return None  # NaN or infinity somewhere: left to the full search
+    checked = ox + oy + gx + gy + reach + cap + clearance + sum(v for seg in segs for q in seg for v in q)
+    checked += sum(bounds) + (sum(map(sum, dots)) if dots else 0.0) + (float(np.sum(near)) if len(near) else 0.0)
+    if not math.isfinite(checked):
+        return None  # NaN or infinity somewhere (or a sum too large): left to the full search
     edges = [(bx - ax, by - ay) for (ax, ay), (bx, by) in segs]  # as history[:, 1] - history[:, 0]
     seg_len = np.hypot(*zip(*edges, strict=True)) if segs else None
     crossing, ending = [], []  # per segment: what the crossing test and the end's clearance use
