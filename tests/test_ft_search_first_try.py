@@ -62,7 +62,7 @@ def test_a_nan_anywhere_gives_the_full_searchs_choice(where: str) -> None:
     goal = np.array([np.nan, 0.05]) if where == "goal" else np.array([0.0, 0.05])
     crashed = np.array([[np.nan, 0.004]]) if where == "crashed" else np.array([[0.0, 0.004]])
     zone = zones.movement_zone(own, neighbour, None, 0.2, 1)
-    kw = dict(max_len=0.05, floor=0.0, crashed=crashed, clearance=0.002, history=np.zeros((0, 2, 2)))
-    fast, full = zones.choose_destination(own, zone, goal, **kw), zones.choose_destination(own, zone, goal,
-                                                                                           fast=False, **kw)
+    kw = {"max_len": 0.05, "floor": 0.0, "crashed": crashed, "clearance": 0.002, "history": np.zeros((0, 2, 2))}
+    fast = zones.choose_destination(own, zone, goal, **kw)
+    full = zones.choose_destination(own, zone, goal, fast=False, **kw)
     assert np.array_equal(fast.destination, full.destination, equal_nan=True) and fast.fallback == full.fallback
