@@ -184,17 +184,13 @@ class SimCore:
         run: list[tuple[int, int, Any]] = []
         seen: set[int] = set()
         for item in items:
-            i = item[0]
-            if type(item[2]) is _LIGHT_LOCAL and i not in seen:
-                run.append(item)
-                seen.add(i)
-                continue
-            if run:
+            light = type(item[2]) is _LIGHT_LOCAL
+            if run and (not light or item[0] in seen):  # the run ends: another message, or a vehicle again
                 self._receive_run(run, one)
                 run, seen = [], set()
-            if type(item[2]) is _LIGHT_LOCAL:
+            if light:
                 run.append(item)
-                seen.add(i)
+                seen.add(item[0])
             else:
                 one(*item)
         if run:

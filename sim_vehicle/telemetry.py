@@ -145,24 +145,10 @@ class StreamRates:
         self.next_due_us[link, stream, vehicle] = now_us
         self.min_due_us[link, stream] = min(int(self.min_due_us[link, stream]), now_us)
 
-    def due(self, link: int, stream: int, now_us: int) -> np.ndarray:
-        """Vehicles whose `stream` is due on `link`; their next due times are advanced."""
-        if now_us < self.min_due_us[link, stream]:
-            return self._none
-        iv = self.interval_us[link, stream]
-        nd = self.next_due_us[link, stream]
-        idx = np.flatnonzero((iv > 0) & (nd <= now_us))
-        if len(idx):
-            step = iv[idx]
-            nxt = nd[idx] + step
-            nd[idx] = np.where(nxt <= now_us, now_us + step, nxt)
-        live = iv > 0
-        self.min_due_us[link, stream] = nd[live].min() if live.any() else np.iinfo(np.int64).max
-        return idx
-
     def due_all(self, now_us: int) -> dict[int, tuple[np.ndarray, np.ndarray]]:
-        """due() of every (link, stream) at once: stream -> (vehicles due on the ground link, on the
-        companion link), for the streams due on either; the same next due times as due() one by one."""
+        """Vehicles whose streams are due now, every (link, stream) in one pass: stream -> (vehicles due on
+        the ground link, on the companion link), for the streams due on either; their next due times are
+        advanced (to now + interval when a late frame skipped past one)."""
         pending = self.min_due_us <= now_us
         if not pending.any():
             return {}
