@@ -50,7 +50,7 @@ def test_struct_payloads_frame_to_pymavlinks_bytes_for_every_message_without_str
     checked = 0
     for cls in sorted(mavlink.mavlink_map.values(), key=lambda c: c.id):
         msg = codec.spec(cls.msgname)
-        if any(msg.dtype[f].base.kind == "S" for f in msg.wire_fields):
+        if msg.has_strings:
             with pytest.raises(ValueError):
                 codec.struct_payload(msg, {})
             continue

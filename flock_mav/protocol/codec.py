@@ -55,7 +55,10 @@ class MessageSpec:
     msg_id: int
     crc_extra: int
     wire_fields: tuple[str, ...]
-    array_lengths: tuple[int, ...]
+    element_counts: tuple[int, ...]
+    """Per wire field, how many values it holds (an array's length; 1 for a scalar or a string)."""
+    has_strings: bool
+    """Whether a field is a string (char array): pymavlink encodes and trims those."""
     struct: struct.Struct
     dtype: np.dtype
     id_low: int
@@ -78,8 +81,10 @@ def spec(name: str) -> MessageSpec:
     if len(tokens) != len(wire):
         raise AssertionError(f"{name}: cannot align {fmt} with {wire}")
     dtype_fields = []
+    counts = []
     for field_name, (count, code) in zip(wire, tokens, strict=True):
         n = int(count) if count else 1
+        counts.append(1 if code in ("s", "c") else n)
         if code in ("s", "c"):
             dtype_fields.append((field_name, f"S{n}"))
         elif n > 1:
@@ -94,7 +99,8 @@ def spec(name: str) -> MessageSpec:
         msg_id=cls.id,
         crc_extra=cls.crc_extra,
         wire_fields=wire,
-        array_lengths=tuple(cls.array_lengths),
+        element_counts=tuple(counts),
+        has_strings=any(code in ("s", "c") for _, code in tokens),
         struct=cls.unpacker,
         dtype=dtype,
         id_low=cls.id & 0xFFFF,
@@ -241,22 +247,15 @@ def struct_payload(msg: MessageSpec, fields: Mapping[str, Any]) -> bytes:
 
 def _flat(msg: MessageSpec, fields: Mapping[str, Any]) -> list[Any]:
     out: list[Any] = []
-    for name, n in _wire_lengths(msg.name):
+    if msg.has_strings:
+        raise ValueError(f"{msg.name} has string fields: pymavlink packs those")
+    for name, n in zip(msg.wire_fields, msg.element_counts, strict=True):
         if n == 1:
             out.append(fields[name])
         else:
             value = fields[name]
             out += [value[i] for i in range(n)]  # pymavlink indexes each element (a short list: IndexError)
     return out
-
-
-@cache
-def _wire_lengths(name: str) -> tuple[tuple[str, int], ...]:
-    """Each wire field of message `name` and its element count."""
-    msg = spec(name)
-    if any(msg.dtype[f].base.kind == "S" for f in msg.wire_fields):
-        raise ValueError(f"{name} has string fields: pymavlink packs those")
-    return tuple((f, msg.dtype[f].shape[0] if msg.dtype[f].shape else 1) for f in msg.wire_fields)
 
 
 def payloads(msg: MessageSpec, records: np.ndarray) -> list[bytes]:

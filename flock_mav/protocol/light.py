@@ -66,12 +66,11 @@ class _Kind:
 def _maker(cls: type, spec: codec.MessageSpec) -> Callable[[bytes, int, int], Any]:
     """payload (full length), src system, src component -> the light message."""
     unpack = spec.struct.unpack
-    if not any(n > 1 for n in spec.array_lengths):
+    if not any(n > 1 for n in spec.element_counts):
         return lambda body, sysid, compid: _new(cls, (*unpack(body), sysid, compid))
     spans = []  # (start, end) in the flat tuple of each field; arrays become lists, as pymavlink's
     at = 0
-    for name in spec.wire_fields:
-        n = spec.dtype[name].shape[0] if spec.dtype[name].shape else 1
+    for n in spec.element_counts:
         spans.append((at, at + n, n > 1))
         at += n
 
@@ -91,8 +90,7 @@ def kind(msg_id: int) -> _Kind | None:
     if cls is None:
         return None
     spec = codec.spec(cls.msgname)
-    if any(spec.dtype[k].kind == "S" or (spec.dtype[k].subdtype is not None and spec.dtype[k].subdtype[0].kind == "S")
-           for k in spec.wire_fields):
+    if spec.has_strings:
         return None
     return _Kind(spec)
 
